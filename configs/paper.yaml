@@ -1,0 +1,114 @@
+# seatctl default configuration: the seat, damper and controllers of Feng et al. (2025),
+# "Adaptive Backstepping Control with Time-Delay Compensation for MR-Damper-Based Vehicle
+# Seat Suspension", run against the simulated plant. SI units everywhere.
+# Every key is validated; `seatctl ... --set section.key=value` overrides any of them.
+
+plant:
+  mass_kg: 60.0            # seated mass M
+  delay_s: 0.040           # transport delay tau_p (the paper's measured 40 ms)
+  current_lag_s: 0.010     # coil + fluid time constant tau_mr (0 = off)
+  substeps: 4              # RK4 sub-steps per 1 ms tick
+  geometry:                # paper Table 1, at static equilibrium with 60 kg
+    l_bc_m: 0.33
+    l_bf_m: 0.14
+    l_be_m: 0.21
+    alpha_deg: 35.26
+    beta_deg: 81.24
+    gamma_deg: 39.60
+    theta_g_deg: 13.56
+    phi_deg: 8.10
+    mu: 0.1
+  spring:                  # air spring, axial (paper eq. 9)
+    k1_n_m: 68900.0
+    k2_n_m2: 50100.0
+    k3_n_m3: 8782400.0
+    k4_n: 35.0
+    c_r_ns_m: 500.0
+  damper:                  # tanh model, axial; fitted to the paper's 216.6 N / 1151.9 N peaks
+    b1: 100.0              # N
+    k1: 446.6              # N/A
+    b2: 1078.6             # N s/m
+    k2: 223.3              # N s/(m A)
+    alpha3: 30.0           # s/m
+    k: 3.0                 # 1/s
+    f0: 5.0                # N
+    inverse_guard: 1.0     # N/A: |k1 m + k2 n| below this -> 0 A
+
+sensors:                   # what the simulated plant's sensors add
+  noise_acc_seat_m_s2: 0.02
+  noise_acc_base_m_s2: 0.02
+  noise_rel_disp_m: 0.00005
+  bias_acc_seat_m_s2: 0.0
+  bias_acc_base_m_s2: 0.0
+  quant_acc_m_s2: 0.0
+  quant_rel_disp_m: 0.0
+  seed: -1                 # -1: derived from excitation.seed
+
+estimator:
+  hp_corner_hz: 0.1        # DC-blocking integrators (phase-compensated)
+  rel_crossover_hz: 4.0    # relative velocity: rel_disp below, integrated accel above
+  offset_window_s: 0.25    # seat at rest at activation: sensor offsets measured
+
+controller:
+  name: abcc               # passive, skyhook, abc, abcc, abcc-paper
+  passive_current_a: 0.0
+  k1: 10.0
+  k2: 10.0
+  r: 0.001
+  mass_min_kg: 50.0
+  mass_max_kg: 110.0
+  mass_init_kg: 80.0
+  tau_c_s: 0.040
+  l1: 0.05
+  l2: 0.03
+  n1: 0.005
+  n2: 0.02
+  d1: 200.0
+  d2: 200.0
+  c1: 0.02
+  c2: 0.1
+  eps10_hz: 1.0
+  eps20_hz: 2.0
+
+excitation:
+  name: em3                # harmonic, sweep, bump, em1..em9, file:PATH
+  seed: 1
+  duration_s: 60.0
+  amplitude_m: 0.008
+  frequency_hz: 2.0
+  sweep_start_hz: 0.1
+  sweep_end_hz: 5.0
+  bump_height_m: 0.010
+  bump_start_s: 1.38
+  bump_width_s: 0.40
+  taper_s: 0.5
+
+metrics:
+  skip_s: 2.0
+  mtvv_window_s: 1.0
+
+watchdog:
+  i_max_a: 2.0             # never above 2.0 A, enforced in code
+  stale_ticks: 5
+  rearm_ticks: 20
+  acc_limit_m_s2: 50.0
+  rel_disp_limit_m: 0.075
+  overrun_limit: 10
+
+runtime:
+  period_s: 0.001
+  clock: real              # real, virtual
+  pacing: clock            # clock, input
+  spin_s: 0.0002
+  rt_priority: 0
+  cpu: -1
+  lock_memory: false
+  freeze_gc: true
+  status_interval_s: 5.0
+  input_timeout_s: 0.005
+
+recorder:
+  flush_interval_s: 0.5
+
+backend:
+  name: sim

@@ -1,0 +1,95 @@
+"""Command-line entry point: argument parsing only; each command calls a library function.
+
+Each subcommand lives in ``seatctl/commands/<name>.py`` with ``register(subparsers)``;
+this module collects them, catches the user-facing errors once and maps them to exit
+codes (0 ok, 2 bad usage or config, 1 runtime failure).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from seatctl import __version__
+from seatctl.errors import SeatctlError, UsageError
+
+#: Subcommand modules under ``seatctl.commands``, in the order ``--help`` lists them.
+COMMANDS: tuple[str, ...] = (
+    "run",
+    "simulate",
+    "compare",
+    "calibrate_delay",
+    "metrics",
+    "report",
+    "excitation",
+    "identify",
+    "bench",
+    "fake_target",
+    "campaign",
+    "tune",
+)
+
+EXIT_OK = 0
+EXIT_RUNTIME = 1
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises instead of exiting, so every usage error ends the same way."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser with every available subcommand registered."""
+    parser = _Parser(
+        prog="seatctl",
+        description="Controller daemon, simulator and commissioning tool for MR-damper "
+        "seat suspensions (ABC-C).",
+    )
+    parser.add_argument("--version", action="version", version=f"seatctl {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"seatctl.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"seatctl.commands.{name}":
+                continue  # command not built yet in this checkout
+            raise
+        module.register(sub)
+    return parser
+
+
+def _normalise(argv: list[str]) -> list[str]:
+    # `seatctl --backend sim` (no subcommand) is the design brief's spelling of the main job.
+    if argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version"):
+        return ["run", *argv]
+    return argv
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the process exit code."""
+    args_list = _normalise(list(sys.argv[1:] if argv is None else argv))
+    try:
+        parser = build_parser()
+        args = parser.parse_args(args_list)
+        if not getattr(args, "handler", None):
+            parser.print_help()
+            return EXIT_USAGE
+        return int(args.handler(args))
+    except UsageError as exc:
+        print(f"seatctl: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SeatctlError as exc:
+        print(f"seatctl: failed: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
+    except KeyboardInterrupt:
+        print("seatctl: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,538 @@
+"""Typed, validated configuration built once from YAML plus ``--set`` overrides.
+
+Every section is a frozen dataclass whose fields carry their allowed range or choices in
+``metadata``; :func:`load_config` walks the YAML mapping against that schema, so an unknown
+key, a wrong type or an out-of-range value is refused with a :class:`ConfigError` naming
+the dotted key and what is allowed. Nothing downstream ever sees a raw dict.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from seatctl.errors import ConfigError
+
+#: Hard ceiling of the damper current; the watchdog enforces it whatever the config says.
+I_MAX_HARD_LIMIT_A = 2.0
+
+T = TypeVar("T")
+
+
+def fld(
+    default: Any,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    lo_open: bool = False,
+    doc: str = "",
+) -> Any:
+    """Declare a config field with its allowed range or choices.
+
+    Parameters
+    ----------
+    default
+        Value used when the YAML file does not set the key.
+    lo, hi
+        Inclusive bounds for numbers (``lo_open`` makes the lower bound exclusive).
+    choices
+        Allowed strings.
+    doc
+        One line shown in error messages and in the README's key table.
+    """
+    meta = {"lo": lo, "hi": hi, "choices": choices, "lo_open": lo_open, "doc": doc}
+    if isinstance(default, (dict, list)) or dataclasses.is_dataclass(default):
+        return field(default_factory=lambda: default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def section(cls: type[T]) -> type[T]:
+    """Make ``cls`` a frozen, slotted config section."""
+    return dataclass(frozen=True, slots=True)(cls)
+
+
+@section
+class GeometryConfig:
+    """Scissor geometry at static equilibrium (paper Table 1)."""
+
+    l_bc_m: float = fld(0.33, lo=0.0, lo_open=True)
+    l_bf_m: float = fld(0.14, lo=0.0, lo_open=True)
+    l_be_m: float = fld(0.21, lo=0.0, lo_open=True)
+    alpha_deg: float = fld(35.26, lo=0.0, hi=89.0)
+    beta_deg: float = fld(81.24, lo=0.0, hi=180.0)
+    gamma_deg: float = fld(39.60, lo=0.0, hi=180.0)
+    theta_g_deg: float = fld(13.56, lo=-90.0, hi=90.0)
+    phi_deg: float = fld(8.10, lo=-90.0, hi=90.0)
+    mu: float = fld(0.1, lo=0.0, hi=1.0, doc="roller friction coefficient")
+
+
+@section
+class SpringConfig:
+    """Air spring, modified Kelvin-Voigt model, axial (paper eq. 9)."""
+
+    k1_n_m: float = fld(68.9e3, lo=0.0)
+    k2_n_m2: float = fld(50.1e3)
+    k3_n_m3: float = fld(8782.4e3)
+    k4_n: float = fld(35.0, doc="static preload; balances the weight, not in the dynamics")
+    c_r_ns_m: float = fld(500.0, lo=0.0)
+
+
+@section
+class DamperConfig:
+    """MR damper hyperbolic-tangent model, axial (paper eq. 5-8; DESIGN.md 4.3)."""
+
+    b1: float = fld(100.0, doc="N, tanh (friction-like) force at 0 A")
+    k1: float = fld(446.6, doc="N/A, tanh force per ampere")
+    b2: float = fld(1078.6, doc="N s/m, viscous coefficient at 0 A")
+    k2: float = fld(223.3, doc="N s/(m A), viscous coefficient per ampere")
+    alpha3: float = fld(30.0, lo=0.0, lo_open=True, doc="s/m, tanh steepness")
+    k: float = fld(3.0, lo=0.0, doc="1/s, displacement weight in n = v + k x")
+    f0: float = fld(5.0, doc="N, force offset")
+    inverse_guard: float = fld(
+        1.0, lo=0.0, lo_open=True, doc="N/A; |k1 m + k2 n| below this gives 0 A"
+    )
+
+
+@section
+class PlantConfig:
+    """The simulated seat: mass, actuator delay and lag, integration (DESIGN.md 4.4)."""
+
+    mass_kg: float = fld(60.0, lo=20.0, hi=250.0)
+    delay_s: float = fld(0.040, lo=0.0, hi=0.5, doc="transport delay tau_p")
+    current_lag_s: float = fld(0.010, lo=0.0, hi=0.5, doc="coil time constant tau_mr; 0 = off")
+    substeps: int = fld(4, lo=1, hi=256, doc="RK4 sub-steps per control tick")
+    geometry: GeometryConfig = fld(GeometryConfig())
+    spring: SpringConfig = fld(SpringConfig())
+    damper: DamperConfig = fld(DamperConfig())
+
+
+@section
+class SensorsConfig:
+    """Simulated sensor model: seeded white noise, bias and quantisation (DESIGN.md 4.5)."""
+
+    noise_acc_seat_m_s2: float = fld(0.02, lo=0.0)
+    noise_acc_base_m_s2: float = fld(0.02, lo=0.0)
+    noise_rel_disp_m: float = fld(0.05e-3, lo=0.0)
+    bias_acc_seat_m_s2: float = fld(0.0)
+    bias_acc_base_m_s2: float = fld(0.0)
+    quant_acc_m_s2: float = fld(0.0, lo=0.0, doc="0 = no quantisation")
+    quant_rel_disp_m: float = fld(0.0, lo=0.0, doc="0 = no quantisation")
+    seed: int = fld(-1, lo=-1, doc="noise seed; -1 derives it from excitation.seed")
+
+
+@section
+class EstimatorConfig:
+    """State estimator from the three channels (DESIGN.md 4.6)."""
+
+    hp_corner_hz: float = fld(
+        0.1, lo=0.0, lo_open=True, hi=2.0, doc="corner of the DC-blocking integrators"
+    )
+    rel_crossover_hz: float = fld(
+        4.0, lo=0.0, lo_open=True, hi=100.0, doc="rel. velocity complementary crossover"
+    )
+    offset_window_s: float = fld(0.25, lo=0.0, hi=10.0, doc="seat at rest, offsets measured")
+
+
+CONTROLLERS = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
+
+
+@section
+class ControllerConfig:
+    """Controller choice and gains (paper 3.1-3.3; DESIGN.md 5)."""
+
+    name: str = fld("abcc", choices=CONTROLLERS)
+    passive_current_a: float = fld(0.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A)
+    k1: float = fld(10.0, lo=0.0, lo_open=True)
+    k2: float = fld(10.0, lo=0.0, lo_open=True)
+    r: float = fld(0.001, lo=0.0, doc="adaptation gain")
+    mass_min_kg: float = fld(50.0, lo=1.0)
+    mass_max_kg: float = fld(110.0, lo=1.0)
+    mass_init_kg: float = fld(80.0, lo=1.0)
+    tau_c_s: float = fld(0.040, lo=0.0, hi=0.5, doc="compensator window tau_c")
+    l1: float = fld(0.05, lo=0.0)
+    l2: float = fld(0.03, lo=0.0, lo_open=True)
+    n1: float = fld(0.005, lo=0.0)
+    n2: float = fld(0.02, lo=0.0, lo_open=True)
+    d1: float = fld(200.0, lo=0.0, lo_open=True)
+    d2: float = fld(200.0, lo=0.0, lo_open=True)
+    c1: float = fld(0.02, lo=0.0)
+    c2: float = fld(0.1, lo=0.0)
+    eps10_hz: float = fld(1.0, lo=0.0, lo_open=True)
+    eps20_hz: float = fld(2.0, lo=0.0, lo_open=True)
+
+    def validate(self, prefix: str) -> None:
+        if not self.mass_min_kg < self.mass_max_kg:
+            raise ConfigError(f"{prefix}.mass_min_kg", "must be below mass_max_kg",
+                              f"< {self.mass_max_kg}")
+        if not self.mass_min_kg <= self.mass_init_kg <= self.mass_max_kg:
+            raise ConfigError(f"{prefix}.mass_init_kg", "outside the mass bounds",
+                              f"{self.mass_min_kg} to {self.mass_max_kg}")
+
+
+EXCITATIONS = (
+    "harmonic", "sweep", "bump", "em1", "em2", "em3", "em4", "em5", "em6", "em7", "em8", "em9",
+)
+
+
+@section
+class ExcitationConfig:
+    """Base excitation (DESIGN.md 6); ``name`` may also be ``file:PATH``."""
+
+    name: str = fld("em3", doc="harmonic, sweep, bump, em1..em9 or file:PATH")
+    seed: int = fld(1, lo=0)
+    duration_s: float = fld(60.0, lo=0.0, lo_open=True, hi=86400.0)
+    amplitude_m: float = fld(0.008, lo=0.0, hi=0.1)
+    frequency_hz: float = fld(2.0, lo=0.0, lo_open=True, hi=100.0)
+    sweep_start_hz: float = fld(0.1, lo=0.0, lo_open=True, hi=100.0)
+    sweep_end_hz: float = fld(5.0, lo=0.0, lo_open=True, hi=100.0)
+    bump_height_m: float = fld(0.010, lo=0.0, hi=0.2)
+    bump_start_s: float = fld(1.38, lo=0.0)
+    bump_width_s: float = fld(0.40, lo=0.0, lo_open=True)
+    taper_s: float = fld(0.5, lo=0.0, doc="cosine taper at each end of random signals")
+
+    def validate(self, prefix: str) -> None:
+        if self.name.startswith("file:"):
+            if len(self.name) <= len("file:"):
+                raise ConfigError(f"{prefix}.name", "file: needs a path", "file:PATH")
+        elif self.name not in EXCITATIONS:
+            raise ConfigError(f"{prefix}.name", f"unknown excitation '{self.name}'",
+                              (*EXCITATIONS, "file:PATH"))
+
+
+@section
+class MetricsConfig:
+    """Evaluation window and metric options (DESIGN.md 7)."""
+
+    skip_s: float = fld(2.0, lo=0.0, doc="start-up transient left out of every metric")
+    mtvv_window_s: float = fld(1.0, lo=0.0, lo_open=True)
+
+
+@section
+class WatchdogConfig:
+    """Between controller and amplifier, in every mode (DESIGN.md 8)."""
+
+    i_max_a: float = fld(2.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="never above 2.0 A")
+    stale_ticks: int = fld(5, lo=1, hi=1000)
+    rearm_ticks: int = fld(20, lo=1, hi=100000)
+    acc_limit_m_s2: float = fld(50.0, lo=0.0, lo_open=True)
+    rel_disp_limit_m: float = fld(0.075, lo=0.0, lo_open=True, doc="seat stroke, each way")
+    overrun_limit: int = fld(10, lo=1, hi=100000, doc="consecutive overruns to safe state")
+
+
+@section
+class RuntimeConfig:
+    """Scheduler and process settings (DESIGN.md 8)."""
+
+    period_s: float = fld(0.001, lo=1e-4, hi=0.1)
+    clock: str = fld("real", choices=("real", "virtual"))
+    pacing: str = fld("clock", choices=("clock", "input"))
+    spin_s: float = fld(0.0002, lo=0.0, hi=0.01, doc="busy-wait tail before each deadline")
+    rt_priority: int = fld(0, lo=0, hi=99, doc="SCHED_FIFO priority; 0 = leave as is")
+    cpu: int = fld(-1, lo=-1, doc="CPU to pin the loop to; -1 = any")
+    lock_memory: bool = fld(False)
+    freeze_gc: bool = fld(True)
+    status_interval_s: float = fld(5.0, lo=0.1)
+    input_timeout_s: float = fld(0.005, lo=1e-4, hi=1.0, doc="input pacing: sample timeout")
+
+
+@section
+class RecorderConfig:
+    """HDF5 recorder (DESIGN.md 8)."""
+
+    flush_interval_s: float = fld(0.5, lo=0.01, hi=1.0)
+
+
+@section
+class UdpConfig:
+    """Speedgoat-style UDP link (DESIGN.md 10)."""
+
+    bind: str = fld("127.0.0.1:25001", doc="host:port this daemon listens on")
+    peer: str = fld("127.0.0.1:25000", doc="host:port of the target; nobody else is heard")
+
+
+@section
+class CanConfig:
+    """Amplifier board on CAN (DESIGN.md 10)."""
+
+    interface: str = fld("virtual", doc="python-can interface name (socketcan, virtual, ...)")
+    channel: str = fld("seatctl0")
+    bitrate: int = fld(1000000, lo=10000, hi=8000000)
+    dbc: str = fld("", doc="DBC file; empty = the packaged configs/seatctl.dbc")
+
+
+@section
+class SerialConfig:
+    """USB-serial DAC board (DESIGN.md 10)."""
+
+    port: str = fld("/dev/ttyUSB0")
+    baudrate: int = fld(921600, lo=9600, hi=12000000)
+
+
+@section
+class AmplifierConfig:
+    """OPA549 power amplifier (DESIGN.md 10)."""
+
+    transconductance_a_v: float = fld(0.5, lo=0.0, lo_open=True, doc="amps per input volt")
+    offset_v: float = fld(0.0)
+    v_max: float = fld(10.0, lo=0.0, lo_open=True)
+
+
+@section
+class BackendConfig:
+    """Which HAL backend the daemon uses and its transport settings."""
+
+    name: str = fld("sim", doc="a registered backend (see `seatctl run --backend help`)")
+    udp: UdpConfig = fld(UdpConfig())
+    can: CanConfig = fld(CanConfig())
+    serial: SerialConfig = fld(SerialConfig())
+    amplifier: AmplifierConfig = fld(AmplifierConfig())
+
+
+@section
+class Config:
+    """The whole resolved configuration."""
+
+    plant: PlantConfig = fld(PlantConfig())
+    sensors: SensorsConfig = fld(SensorsConfig())
+    estimator: EstimatorConfig = fld(EstimatorConfig())
+    controller: ControllerConfig = fld(ControllerConfig())
+    excitation: ExcitationConfig = fld(ExcitationConfig())
+    metrics: MetricsConfig = fld(MetricsConfig())
+    watchdog: WatchdogConfig = fld(WatchdogConfig())
+    runtime: RuntimeConfig = fld(RuntimeConfig())
+    recorder: RecorderConfig = fld(RecorderConfig())
+    backend: BackendConfig = fld(BackendConfig())
+
+
+DEFAULT_CONFIG_NAME = "paper.yaml"
+
+
+def default_config_path() -> Path:
+    """Path of the packaged default config (``configs/paper.yaml``)."""
+    return Path(str(resources.files("seatctl.configs") / DEFAULT_CONFIG_NAME))
+
+
+def packaged_file(name: str) -> Path:
+    """Path of a file shipped in ``configs/`` (a DBC file, an example config)."""
+    return Path(str(resources.files("seatctl.configs") / name))
+
+
+def _resolved_hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _coerce(key: str, value: Any, kind: Any, meta: Mapping[str, Any]) -> Any:
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(key, f"expected true or false, got {value!r}", "true, false")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(key, f"expected an integer, got {value!r}", _range_text(meta))
+        number: float = value
+    elif kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(key, f"expected a number, got {value!r}", _range_text(meta))
+        number = float(value)
+        if not math.isfinite(number):
+            raise ConfigError(key, f"expected a finite number, got {value!r}", _range_text(meta))
+        value = number
+    elif kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(key, f"expected a string, got {value!r}", _choices_text(meta))
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            raise ConfigError(key, f"unknown value '{value}'", choices)
+        return value
+    else:  # pragma: no cover - schema error, not user error
+        raise TypeError(f"unsupported config type {kind!r} for {key}")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None and (number < lo or (meta.get("lo_open") and number == lo)):
+        raise ConfigError(key, f"{value} is out of range", _range_text(meta))
+    if hi is not None and number > hi:
+        raise ConfigError(key, f"{value} is out of range", _range_text(meta))
+    return value
+
+
+def _range_text(meta: Mapping[str, Any]) -> str:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is None and hi is None:
+        return "any finite number"
+    if hi is None:
+        return f"{'>' if meta.get('lo_open') else '>='} {lo}"
+    if lo is None:
+        return f"<= {hi}"
+    return f"{lo}{' (exclusive)' if meta.get('lo_open') else ''} to {hi}"
+
+
+def _choices_text(meta: Mapping[str, Any]) -> str | None:
+    choices = meta.get("choices")
+    return ", ".join(choices) if choices else None
+
+
+def build_section(cls: type[T], raw: Any, prefix: str) -> T:
+    """Build the dataclass ``cls`` from the mapping ``raw``, validating every key.
+
+    Parameters
+    ----------
+    cls
+        A config section dataclass.
+    raw
+        The YAML mapping for it (missing keys take their defaults).
+    prefix
+        Dotted path of the section, for error messages.
+
+    Raises
+    ------
+    ConfigError
+        On an unknown key, a wrong type or a value out of range.
+    """
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, Mapping):
+        raise ConfigError(prefix or "<top level>", f"expected a mapping, got {raw!r}",
+                          "a mapping of keys")
+    hints = _resolved_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    for key in raw:
+        if key not in fields:
+            where = f"{prefix}.{key}" if prefix else str(key)
+            raise ConfigError(where, "unknown key", fields)
+    values: dict[str, Any] = {}
+    for name, f in fields.items():
+        key = f"{prefix}.{name}" if prefix else name
+        kind = hints[name]
+        if dataclasses.is_dataclass(kind):
+            values[name] = build_section(kind, raw.get(name), key)  # type: ignore[arg-type]
+        elif name in raw:
+            values[name] = _coerce(key, raw[name], kind, f.metadata)
+    obj = cls(**values)
+    validate = getattr(obj, "validate", None)
+    if validate is not None:
+        validate(prefix)
+    return obj
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Split ``KEY=VALUE`` into a dotted path and a YAML-parsed value."""
+    if "=" not in text:
+        raise ConfigError(text, "an override must look like KEY=VALUE", "dotted.key=value")
+    key, _, value_text = text.partition("=")
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ConfigError(key or text, "empty key in override", "dotted.key=value")
+    try:
+        value = yaml.safe_load(value_text) if value_text.strip() else ""
+    except yaml.YAMLError as exc:
+        raise ConfigError(key, f"cannot parse value {value_text!r}: {exc}") from exc
+    return key.split("."), value
+
+
+def apply_override(raw: dict[str, Any], path: list[str], value: Any) -> None:
+    """Set ``raw[path[0]]...[path[-1]] = value``, checking each step against the schema."""
+    cls: type = Config
+    node = raw
+    for depth, part in enumerate(path):
+        fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        dotted = ".".join(path[: depth + 1])
+        if part not in fields:
+            raise ConfigError(dotted, "unknown key", fields)
+        kind = _resolved_hints(cls)[part]
+        last = depth == len(path) - 1
+        if last:
+            if dataclasses.is_dataclass(kind):
+                raise ConfigError(dotted, "is a section, not a value",
+                                  [f.name for f in dataclasses.fields(kind)])  # type: ignore[arg-type]
+            node[part] = value
+            return
+        if not dataclasses.is_dataclass(kind):
+            raise ConfigError(dotted, "is a value, not a section")
+        child = node.get(part)
+        if child is None:
+            child = {}
+            node[part] = child
+        elif not isinstance(child, dict):
+            raise ConfigError(dotted, f"expected a mapping, got {child!r}")
+        node = child
+        cls = kind  # type: ignore[assignment]
+
+
+def read_yaml(path: Path) -> dict[str, Any]:
+    """Read a YAML config file into a mapping, refusing anything else."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError("--config", f"cannot read {path}: {exc.strerror}",
+                          "a readable YAML file") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError("--config", f"{path} is not valid YAML: {exc}") from exc
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError("--config", f"{path} must hold a mapping at the top level")
+    return data
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> Config:
+    """Load, override and validate a configuration.
+
+    Parameters
+    ----------
+    path
+        YAML file; ``None`` loads the packaged ``configs/paper.yaml``.
+    overrides
+        ``KEY=VALUE`` strings (dotted keys), applied after the file.
+
+    Returns
+    -------
+    Config
+        The validated configuration.
+
+    Raises
+    ------
+    ConfigError
+        Naming the key and what is allowed.
+    """
+    raw = read_yaml(Path(path) if path is not None else default_config_path())
+    for text in overrides or []:
+        keys, value = parse_override(text)
+        apply_override(raw, keys, value)
+    return build_section(Config, raw, "")
+
+
+def with_overrides(config: Config, overrides: Mapping[str, Any]) -> Config:
+    """Return a copy of ``config`` with dotted-key values replaced and re-validated."""
+    raw = to_dict(config)
+    for key, value in overrides.items():
+        apply_override(raw, key.split("."), value)
+    return build_section(Config, raw, "")
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    """The config as plain nested dicts (for recordings, JSON and YAML output)."""
+    return dataclasses.asdict(obj)
+
+
+def flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
+    """The config as ``{dotted.key: value}``."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            out.update(flatten(value, key + "."))
+        else:
+            out[key] = value
+    return out
+
