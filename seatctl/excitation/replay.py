@@ -162,9 +162,10 @@ def replay(path: str | Path, period_s: float, duration_s: float | None = None) -
     -------
     BaseMotion
         Named ``file:PATH``, on ``t = k * T`` from 0. From ``z``: ``zd`` and ``zdd`` by
-        finite differences unless the file gives them. From ``acc`` alone: frequency-domain
-        integration with drift removal below 0.5 Hz (the acceleration is filtered the same
-        way so the three stay consistent).
+        finite differences unless the file gives them. From ``acc`` alone: double
+        integration with bias, trend and content below 0.5 Hz removed
+        (:func:`~seatctl.excitation.signal.from_acceleration`), the acceleration then
+        re-derived from that displacement so the three stay consistent.
 
     Raises
     ------

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.fft import next_fast_len
+from scipy.integrate import cumulative_trapezoid
 
 from seatctl.errors import UsageError
 
@@ -195,13 +195,23 @@ def from_acceleration(
     name: str,
     highpass_hz: float = DRIFT_CUTOFF_HZ,
 ) -> BaseMotion:
-    """Build a base motion from acceleration alone, integrating in the frequency domain.
+    """Build a base motion from acceleration alone, with DC and drift removed.
 
-    The record is zero-padded to at least twice its length before the FFT, so the
-    periodic wrap-around of frequency-domain integration does not join the end of the
-    record to its start. Mean and content below ``highpass_hz`` are removed (DC and
-    drift), and the returned ``zdd`` is that filtered acceleration, so ``z``, ``zd`` and
-    ``zdd`` are exact derivatives of one another.
+    A measured record is not periodic, so dividing its FFT by ``(j w)^2`` directly would
+    join its end to its start and, with the mean removed, bend the displacement into a
+    parabola. Instead:
+
+    1. integrate twice in time (trapezoid), from rest;
+    2. remove the least-squares quadratic from the displacement — an acceleration bias
+       and the unknown initial position and velocity are exactly such a quadratic;
+    3. remove content below ``highpass_hz`` in the frequency domain, on the displacement
+       mirrored about its last sample so the periodic extension has no jump to leak;
+    4. velocity and acceleration by differencing that displacement
+       (:func:`from_displacement`), so the three are consistent.
+
+    Any drift removal also takes the record's projection on a quadratic and on slow
+    content out of the true motion: for a 2 Hz, 8 mm sine over 10 s the displacement
+    error is about 0.3 mm mid-record and 1.5 mm at the ends (smaller for longer records).
 
     Parameters
     ----------
@@ -221,11 +231,19 @@ def from_acceleration(
     """
     a = np.asarray(acc, dtype=np.float64)
     n = a.size
-    padded = next_fast_len(2 * n)
-    spectrum = np.fft.rfft(a - a.mean(), n=padded)
-    z, zd, zdd = kinematics_from_spectrum(spectrum, padded, period_s, highpass_hz)
+    if n < 3:
+        raise UsageError(f"{name}: need at least 3 samples to integrate, got {n}")
     t = np.arange(n, dtype=np.float64) * period_s
-    return BaseMotion(t=t, z=z[:n], zd=zd[:n], zdd=zdd[:n], name=name, period_s=period_s)
+    vel = cumulative_trapezoid(a, dx=period_s, initial=0.0)
+    disp = cumulative_trapezoid(vel, dx=period_s, initial=0.0)
+    # Fit on t / t_end: a well-conditioned basis whatever the record length.
+    scaled = t / t[-1]
+    disp = disp - np.polyval(np.polyfit(scaled, disp, 2), scaled)
+    mirrored = np.concatenate((disp, disp[-2:0:-1]))
+    spectrum = np.fft.rfft(mirrored)
+    spectrum[np.fft.rfftfreq(mirrored.size, d=period_s) < highpass_hz] = 0.0
+    disp = np.fft.irfft(spectrum, n=mirrored.size)[:n]
+    return from_displacement(disp, period_s, name)
 
 
 def from_displacement(
