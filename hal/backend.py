@@ -1,0 +1,105 @@
+"""Ports and backends: the small abstract core every driver implements."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any, Self
+
+from hal.sample import Sample
+
+
+@dataclass(frozen=True, slots=True)
+class AmplifierStatus:
+    """What the amplifier side reports back."""
+
+    enabled: bool
+    thermal_fault: bool = False
+    fault: bool = False
+    measured_a: float = float("nan")
+
+
+class SensorPort(ABC):
+    """Where samples come from."""
+
+    @abstractmethod
+    def read(self, timeout_s: float) -> Sample | None:
+        """Return the next fresh sample, or ``None`` if none arrived within ``timeout_s``.
+
+        A sample is returned at most once: a port never hands out a stale sample twice.
+        """
+
+
+class CurrentPort(ABC):
+    """Where current setpoints go (the amplifier driver)."""
+
+    @abstractmethod
+    def write(self, current_a: float) -> None:
+        """Command ``current_a`` [A]; the caller has already clamped it to [0, I_max]."""
+
+    @abstractmethod
+    def enable(self) -> None:
+        """Enable the amplifier output stage."""
+
+    @abstractmethod
+    def safe(self) -> None:
+        """Write 0 A and disable the amplifier; must work in any state, idempotent."""
+
+    @abstractmethod
+    def status(self) -> AmplifierStatus:
+        """Latest amplifier status."""
+
+
+class Backend(ABC):
+    """Owns one :class:`SensorPort` and one :class:`CurrentPort`.
+
+    Lifecycle: construct (configure) -> :meth:`open` -> use -> :meth:`close`. ``close``
+    always leaves the amplifier safe, whatever happened before.
+    """
+
+    #: Registry name, set by subclasses.
+    name: str = ""
+
+    @classmethod
+    @abstractmethod
+    def from_config(cls, config: Any, **options: Any) -> Self:
+        """Build the backend from the application's resolved configuration object."""
+
+    @property
+    @abstractmethod
+    def sensors(self) -> SensorPort:
+        """The sensor port."""
+
+    @property
+    @abstractmethod
+    def current(self) -> CurrentPort:
+        """The current (amplifier) port."""
+
+    @abstractmethod
+    def open(self) -> None:
+        """Open the link; raise :class:`hal.HalConnectionError` if it cannot be opened."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Make the amplifier safe through the driver, then release the link."""
+
+    def counters(self) -> dict[str, int]:
+        """Diagnostic counters (rejected packets by reason, bus errors, ...)."""
+        return {}
+
+    def send_heartbeat(self, tick: int) -> None:  # noqa: B027 - optional hook
+        """Called once per tick after :meth:`CurrentPort.write`; links that need a
+        separate keep-alive send it here (most carry it in every command)."""
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

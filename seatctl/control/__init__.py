@@ -1,0 +1,1 @@
+"""Estimator, reference model and controllers: pure kernels, shared by daemon and simulator."""

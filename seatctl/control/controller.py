@@ -1,0 +1,98 @@
+"""The one entry point every caller uses to run a controller, one tick at a time.
+
+``controller_step`` dispatches on the controller kind to the law's kernel; the daemon
+calls it through :class:`Controller` once per tick, the simulator's whole-run kernel
+calls it directly. Same compiled code, same numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from seatctl.config import Config
+from seatctl.control.backstepping import backstepping_step
+from seatctl.control.params import (
+    COMP_ACHIEVABLE,
+    COMP_NONE,
+    COMP_PAPER,
+    KIND_ABC,
+    KIND_ABCC,
+    KIND_ABCC_PAPER,
+    KIND_SKYHOOK,
+    RECORD_SIZE,
+    THETA_HAT,
+    ControllerParams,
+    controller_params,
+    controller_state_size,
+)
+from seatctl.control.skyhook import skyhook_step
+from seatctl.jit import kernel
+
+
+@kernel
+def controller_reset(p: ControllerParams, state: NDArray[np.float64]) -> None:
+    """Back to the initial state: reference at rest, theta^ = 1/M_init, empty memory."""
+    state[:] = 0.0
+    state[THETA_HAT] = p.theta_init
+
+
+@kernel
+def controller_step(p: ControllerParams, state: NDArray[np.float64],
+                    est: NDArray[np.float64], rec: NDArray[np.float64]) -> float:
+    """Commanded current [A] for this tick, before the watchdog.
+
+    Parameters
+    ----------
+    p
+        Controller parameters; ``p.kind`` selects the law.
+    state
+        The controller's state, updated in place.
+    est
+        State estimate (see :mod:`seatctl.control.estimator`).
+    rec
+        Record vector (desired force, reference states, theta^, ...), written in place.
+    """
+    if p.kind == KIND_ABC:
+        return backstepping_step(p, COMP_NONE, state, est, rec)
+    if p.kind == KIND_ABCC:
+        return backstepping_step(p, COMP_ACHIEVABLE, state, est, rec)
+    if p.kind == KIND_ABCC_PAPER:
+        return backstepping_step(p, COMP_PAPER, state, est, rec)
+    rec[:] = 0.0
+    if p.kind == KIND_SKYHOOK:
+        return skyhook_step(p, est)
+    return p.passive_current_a
+
+
+class Controller:
+    """A controller as the daemon holds it: parameters, state, and the per-tick step.
+
+    Parameters
+    ----------
+    config
+        Resolved configuration (``controller.name`` selects the law).
+    """
+
+    def __init__(self, config: Config) -> None:
+        self.name = config.controller.name
+        self.params = controller_params(config)
+        self.state = np.zeros(controller_state_size(self.params))
+        self.record = np.zeros(RECORD_SIZE)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything learnt (after a watchdog trip or before a new run)."""
+        controller_reset(self.params, self.state)
+        self.record[:] = 0.0
+
+    def step(self, estimate: NDArray[np.float64]) -> float:
+        """Commanded current [A] for one tick; :attr:`record` holds what to log."""
+        return float(controller_step(self.params, self.state, estimate, self.record))
+
+    @property
+    def theta_hat(self) -> float:
+        """Current estimate of 1/M [1/kg] (backstepping laws; 1/M_init otherwise)."""
+        return float(self.state[THETA_HAT])
+
+

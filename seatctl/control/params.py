@@ -1,0 +1,82 @@
+"""Controller parameters and the layout of controller state and record vectors."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from seatctl.config import Config
+from seatctl.control.reference import STATE_SIZE as REFERENCE_STATE_SIZE
+from seatctl.control.reference import ReferenceParams, reference_params
+from seatctl.model.plant import PlantParams, plant_params
+
+#: Controller kinds, by config name.
+KIND_PASSIVE, KIND_SKYHOOK, KIND_ABC, KIND_ABCC, KIND_ABCC_PAPER = range(5)
+KINDS: dict[str, int] = {
+    "passive": KIND_PASSIVE,
+    "skyhook": KIND_SKYHOOK,
+    "abc": KIND_ABC,
+    "abcc": KIND_ABCC,
+    "abcc-paper": KIND_ABCC_PAPER,
+}
+
+#: Compensator variants of the backstepping law.
+COMP_NONE, COMP_PAPER, COMP_ACHIEVABLE = 0, 1, 2
+
+# Controller state: reference model first, then theta^, then the force memory ring.
+THETA_HAT = REFERENCE_STATE_SIZE
+RING_POS = THETA_HAT + 1
+RING_START = RING_POS + 1
+
+#: What every controller writes to its record vector each tick.
+REC_FORCE, REC_X1R, REC_X2R, REC_THETA, REC_E1, REC_E2, REC_S = range(7)
+RECORD_SIZE = 7
+RECORD_NAMES = ("force_desired", "x1r", "x2r", "theta_hat", "e1", "e2", "comp_s")
+
+
+class ControllerParams(NamedTuple):
+    """Everything a controller kernel needs, as one immutable value.
+
+    ``model`` is the controller's own model of the plant (ratios, spring, damper); in the
+    simulator it comes from the same config as the plant, on a rig from identification.
+    """
+
+    kind: int
+    passive_current_a: float
+    i_max_a: float
+    k1: float
+    k2: float
+    r: float
+    theta_min: float
+    theta_max: float
+    theta_init: float
+    period_s: float
+    tau_c_ticks: int
+    ref: ReferenceParams
+    model: PlantParams
+
+
+def controller_params(config: Config) -> ControllerParams:
+    """Kernel parameters from the resolved config (``controller.*`` and the plant model)."""
+    c = config.controller
+    period_s = config.runtime.period_s
+    return ControllerParams(
+        kind=KINDS[c.name],
+        passive_current_a=min(c.passive_current_a, config.watchdog.i_max_a),
+        i_max_a=config.watchdog.i_max_a,
+        k1=c.k1,
+        k2=c.k2,
+        r=c.r,
+        theta_min=1.0 / c.mass_max_kg,
+        theta_max=1.0 / c.mass_min_kg,
+        theta_init=1.0 / c.mass_init_kg,
+        period_s=period_s,
+        tau_c_ticks=int(math.floor(c.tau_c_s / period_s + 0.5)),
+        ref=reference_params(c),
+        model=plant_params(config.plant, period_s),
+    )
+
+
+def controller_state_size(p: ControllerParams) -> int:
+    """Length of the state vector for these parameters."""
+    return RING_START + max(p.tau_c_ticks, 1)

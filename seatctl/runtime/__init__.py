@@ -1,0 +1,1 @@
+"""The daemon's runtime: scheduler, per-tick pipeline, watchdog, lifecycle, recorder."""

@@ -1,0 +1,61 @@
+"""The per-tick pipeline: sample -> estimator -> controller -> watchdog (DESIGN.md 8).
+
+The daemon calls :func:`control_tick` once per tick from its loop; the simulator's
+whole-run kernel calls the very same function inside its loop. There is no second copy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from seatctl.control.controller import controller_reset, controller_step
+from seatctl.control.estimator import EstimatorParams, estimator_step
+from seatctl.control.params import ControllerParams
+from seatctl.jit import kernel
+from seatctl.runtime.watchdog import (
+    LAST_COMMAND,
+    WatchdogParams,
+    watchdog_step,
+    watchdog_wants_reset,
+)
+
+
+@kernel
+def control_tick(ep: EstimatorParams, est_state: NDArray[np.float64], cp: ControllerParams,
+                 ctrl_state: NDArray[np.float64], wp: WatchdogParams,
+                 wd_state: NDArray[np.float64], fresh: bool, ideal: bool, acc_seat: float,
+                 acc_base: float, rel_disp: float, overrun: bool, amplifier_fault: bool,
+                 est: NDArray[np.float64], rec: NDArray[np.float64]) -> float:
+    """One control tick; returns the current to write to the amplifier [A].
+
+    Parameters
+    ----------
+    ep, est_state
+        Estimator parameters and state.
+    cp, ctrl_state
+        Controller parameters and state.
+    wp, wd_state
+        Watchdog parameters and state.
+    fresh
+        A new sample arrived (its channels are ``acc_seat``, ``acc_base``, ``rel_disp``).
+    ideal
+        ``est`` already holds the true state (simulator analysis only): skip the estimator.
+    overrun, amplifier_fault
+        Passed to the watchdog.
+    est, rec
+        Estimate and controller record, written in place.
+    """
+    if fresh:
+        if not ideal:
+            estimator_step(est_state, acc_seat, acc_base, rel_disp, ep, est)
+        command = controller_step(cp, ctrl_state, est, rec)
+    else:
+        # No new data: hold the last command until the watchdog declares the data stale.
+        command = wd_state[LAST_COMMAND]
+    wd_state[LAST_COMMAND] = command if command == command else 0.0
+    current = watchdog_step(wd_state, wp, fresh, acc_seat, acc_base, rel_disp, command,
+                            overrun, amplifier_fault)
+    if watchdog_wants_reset(wd_state):
+        controller_reset(cp, ctrl_state)
+    return current

@@ -1,0 +1,164 @@
+"""Watchdog between controller and amplifier, in every mode (DESIGN.md 8).
+
+LinuxCNC estop-latch semantics: any fault latches the output at 0 A, and only a clean run
+of ``rearm_ticks`` ticks (fresh, in-range, finite, no overrun, amplifier healthy) re-arms
+it. Whatever happens, what leaves here is finite and in [0, I_max] with I_max <= 2.0 A,
+whatever the config asked for.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from seatctl.config import I_MAX_HARD_LIMIT_A, WatchdogConfig
+from seatctl.jit import kernel
+
+#: Trip reasons (indices into the counters).
+REASON_NONE, REASON_NONFINITE, REASON_STALE, REASON_OUT_OF_RANGE, REASON_OVERRUN = range(5)
+REASON_AMPLIFIER = 5
+REASON_NAMES = ("none", "nonfinite", "stale", "out_of_range", "overrun", "amplifier")
+
+# State vector layout.
+_STALE, _CLEAN, _OVERRUNS, _LATCHED, LAST_COMMAND, _RESET, _ACTIVE = range(7)
+_COUNTS = 7
+STATE_SIZE = _COUNTS + len(REASON_NAMES)
+
+
+class WatchdogParams(NamedTuple):
+    """Limits, already capped at the hard current limit."""
+
+    i_max_a: float
+    stale_ticks: int
+    rearm_ticks: int
+    acc_limit: float
+    rel_disp_limit: float
+    overrun_limit: int
+
+
+def watchdog_params(config: WatchdogConfig) -> WatchdogParams:
+    """Kernel parameters; I_max is capped at 2.0 A here as well as in config validation."""
+    return WatchdogParams(
+        i_max_a=min(config.i_max_a, I_MAX_HARD_LIMIT_A),
+        stale_ticks=config.stale_ticks,
+        rearm_ticks=config.rearm_ticks,
+        acc_limit=config.acc_limit_m_s2,
+        rel_disp_limit=config.rel_disp_limit_m,
+        overrun_limit=config.overrun_limit,
+    )
+
+
+def new_watchdog_state() -> NDArray[np.float64]:
+    """An armed watchdog with every counter at zero."""
+    return np.zeros(STATE_SIZE)
+
+
+@kernel
+def clamp_current(command_a: float, i_max_a: float) -> float:
+    """Finite and in [0, min(i_max_a, 2.0)]; NaN and inf give 0 A."""
+    limit = i_max_a if i_max_a < I_MAX_HARD_LIMIT_A else I_MAX_HARD_LIMIT_A
+    if not math.isfinite(command_a) or not command_a > 0.0:
+        return 0.0
+    if command_a > limit:
+        return limit
+    return command_a
+
+
+@kernel
+def _trip(state: NDArray[np.float64], reason: int) -> None:
+    # Count the onset of a fault, not every tick it lasts.
+    if state[_ACTIVE] != reason:
+        state[_COUNTS + reason] += 1.0
+    state[_ACTIVE] = reason
+    state[_LATCHED] = 1.0
+    state[_CLEAN] = 0.0
+
+
+@kernel
+def watchdog_step(state: NDArray[np.float64], p: WatchdogParams, fresh: bool,
+                  acc_seat: float, acc_base: float, rel_disp: float, command_a: float,
+                  overrun: bool, amplifier_fault: bool) -> float:
+    """The current that may reach the amplifier this tick [A].
+
+    Parameters
+    ----------
+    state
+        Watchdog state, updated in place.
+    p
+        Limits.
+    fresh
+        A new sample arrived this tick (``acc_*``/``rel_disp`` are its values).
+    command_a
+        The controller's output (or, without a fresh sample, its last output).
+    overrun
+        The scheduler missed at least one slot before this tick.
+    amplifier_fault
+        The amplifier reported a thermal shutdown or another fault.
+
+    Returns
+    -------
+    float
+        Safe current: 0 while latched, else ``command_a`` clamped to [0, I_max].
+    """
+    state[_RESET] = 0.0
+    fault = REASON_NONE
+    if fresh:
+        state[_STALE] = 0.0
+    else:
+        state[_STALE] += 1.0
+    if overrun:
+        state[_OVERRUNS] += 1.0
+    else:
+        state[_OVERRUNS] = 0.0
+
+    if amplifier_fault:
+        fault = REASON_AMPLIFIER
+    elif state[_STALE] >= p.stale_ticks:
+        fault = REASON_STALE
+    elif state[_OVERRUNS] >= p.overrun_limit:
+        fault = REASON_OVERRUN
+    elif fresh and not (abs(acc_seat) <= p.acc_limit and abs(acc_base) <= p.acc_limit
+                        and abs(rel_disp) <= p.rel_disp_limit):
+        fault = REASON_OUT_OF_RANGE  # also catches NaN samples
+    elif not math.isfinite(command_a):
+        fault = REASON_NONFINITE
+        state[_RESET] = 1.0
+
+    if fault != REASON_NONE:
+        _trip(state, fault)
+        return 0.0
+    state[_ACTIVE] = REASON_NONE
+    if state[_LATCHED] != 0.0:
+        # Re-arming needs fresh data: a stale stretch does not count as clean.
+        if fresh and not overrun:
+            state[_CLEAN] += 1.0
+        else:
+            state[_CLEAN] = 0.0
+        if state[_CLEAN] < p.rearm_ticks:
+            return 0.0
+        state[_LATCHED] = 0.0
+    return clamp_current(command_a, p.i_max_a)
+
+
+@kernel
+def watchdog_wants_reset(state: NDArray[np.float64]) -> bool:
+    """The last tick saw a non-finite command: the controller must be reset."""
+    return state[_RESET] != 0.0
+
+
+def trip_counts(state: NDArray[np.float64]) -> dict[str, int]:
+    """Trips so far by reason name."""
+    return {name: int(state[_COUNTS + i]) for i, name in enumerate(REASON_NAMES) if i > 0}
+
+
+def is_latched(state: NDArray[np.float64]) -> bool:
+    """The watchdog is holding 0 A until a clean run re-arms it."""
+    return bool(state[_LATCHED] != 0.0)
+
+
+def active_reason(state: NDArray[np.float64]) -> str:
+    """The fault present on the last tick ('none' when clean)."""
+    return REASON_NAMES[int(state[_ACTIVE])]
