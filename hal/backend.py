@@ -88,9 +88,10 @@ class Backend(ABC):
         """Diagnostic counters (rejected packets by reason, bus errors, ...)."""
         return {}
 
-    def send_heartbeat(self, tick: int) -> None:  # noqa: B027 - optional hook
-        """Called once per tick after :meth:`CurrentPort.write`; links that need a
-        separate keep-alive send it here (most carry it in every command)."""
+    def report_host_state(self, safe: bool, trips: int) -> None:  # noqa: B027 - optional
+        """Told before each write whether the host's watchdog holds the safe state and how
+        many trips it has counted; links whose command carries them (the UDP command
+        packet's flags and trips fields) keep them for the next write."""
 
     def __enter__(self) -> Self:
         self.open()

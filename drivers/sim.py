@@ -1,0 +1,215 @@
+"""The simulated plant behind the HAL contract (DESIGN.md 10, ``sim``).
+
+One tick per command: :meth:`SimSensorPort.read` measures the plant as it is now, and
+:meth:`SimCurrentPort.write` applies the current for one tick and advances the plant.
+The first ``estimator.offset_window_s`` of ticks are the activation window: the seat is
+at rest and the platform has not started, exactly as in :mod:`seatctl.simulation`, so a
+virtual-clock ``seatctl run`` reproduces ``seatctl simulate`` sample for sample.
+
+The fakes of the hardware far ends (:mod:`drivers.fakes`) run this same seat.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Self
+
+import numpy as np
+
+from hal import AmplifierStatus, Backend, CurrentPort, Sample, SampleStatus, SensorPort
+from seatctl.config import Config
+from seatctl.excitation import BaseMotion, make_excitation
+from seatctl.model.plant import (
+    IA,
+    Q,
+    command_history_size,
+    plant_params,
+    plant_step,
+    seat_acceleration,
+)
+from seatctl.model.sensors import NoiseStream, measure, noise_seed, sensor_params
+
+_NOISE_BLOCK = 4096
+
+
+class SimulatedSeat:
+    """The seat, its actuator and its sensors, advanced one control tick at a time.
+
+    Parameters
+    ----------
+    config
+        Resolved configuration (plant, sensors, excitation, runtime period).
+    motion
+        Base motion; generated from ``config.excitation`` when omitted.
+    rest_ticks
+        Activation ticks at rest before the platform starts; defaults to the estimator's
+        offset window.
+    repeat
+        Play the excitation again from the start when it ends (a service runs forever);
+        otherwise the platform holds still after it.
+    """
+
+    def __init__(self, config: Config, motion: BaseMotion | None = None,
+                 rest_ticks: int | None = None, repeat: bool = True) -> None:
+        period_s = config.runtime.period_s
+        self.period_s = period_s
+        self.motion = motion if motion is not None else make_excitation(config.excitation,
+                                                                        period_s)
+        self._zdd = np.ascontiguousarray(self.motion.zdd)
+        self._n_motion = len(self._zdd) - 1
+        self._params = plant_params(config.plant, period_s)
+        self._sensor_params = sensor_params(config.sensors)
+        self._noise = NoiseStream(noise_seed(config))
+        self._noise_block = np.zeros((0, 3))
+        self._noise_pos = 0
+        self.rest_ticks = (rest_ticks if rest_ticks is not None
+                           else int(round(config.estimator.offset_window_s / period_s)))
+        self.repeat = repeat
+        self.state = np.zeros(3)
+        self.history = np.zeros(command_history_size(self._params))
+        self._meas = np.zeros(3)
+        self.tick = 0  # ticks since power-up, activation included
+        self.last_current_a = 0.0
+
+    @property
+    def motion_tick(self) -> int:
+        """Ticks since the platform started (negative during activation)."""
+        return self.tick - self.rest_ticks
+
+    def _zdd_at(self, k: int) -> float:
+        if k < 0:
+            return 0.0
+        if k >= self._n_motion:
+            if not self.repeat:
+                return 0.0
+            k %= self._n_motion
+        return float(self._zdd[k])
+
+    def _noise_row(self) -> np.ndarray:
+        if self._noise_pos >= len(self._noise_block):
+            self._noise_block = self._noise.draw(_NOISE_BLOCK)
+            self._noise_pos = 0
+        row = self._noise_block[self._noise_pos]
+        self._noise_pos += 1
+        return row
+
+    def measure(self) -> tuple[float, float, float, float]:
+        """Measured ``(acc_seat, acc_base, rel_disp, i_actual)`` at the current tick."""
+        k = self.motion_tick
+        if k < 0:
+            acc_seat, acc_base, q = 0.0, 0.0, 0.0
+        else:
+            acc_seat = seat_acceleration(self.state, self.history, k, self._params)
+            acc_base = self._zdd_at(k)
+            q = float(self.state[Q])
+        measure(acc_seat, acc_base, q, self._noise_row(), self._sensor_params, self._meas)
+        return float(self._meas[0]), float(self._meas[1]), float(self._meas[2]), float(
+            self.state[IA])
+
+    def apply(self, current_a: float) -> None:
+        """Hold ``current_a`` for one tick and advance the seat."""
+        self.last_current_a = current_a
+        k = self.motion_tick
+        if k >= 0:
+            plant_step(self.state, self.history, k, current_a, self._zdd_at(k),
+                       self._zdd_at(k + 1), self._params)
+        self.tick += 1
+
+
+class SimSensorPort(SensorPort):
+    """Samples of the simulated seat, one per tick, never the same one twice."""
+
+    def __init__(self, seat: SimulatedSeat) -> None:
+        self._seat = seat
+        self._last_seq = -1
+        self.producing = True
+        self.status_bits = 0
+
+    def read(self, timeout_s: float) -> Sample | None:
+        seq = self._seat.tick
+        if not self.producing or seq == self._last_seq:
+            return None
+        self._last_seq = seq
+        acc_seat, acc_base, rel_disp, i_actual = self._seat.measure()
+        return Sample(seq=seq, t=seq * self._seat.period_s, acc_seat=acc_seat,
+                      acc_base=acc_base, rel_disp=rel_disp, i_meas=i_actual,
+                      status=self.status_bits)
+
+
+class SimCurrentPort(CurrentPort):
+    """The simulated amplifier: what is written is what the coil driver gets."""
+
+    def __init__(self, seat: SimulatedSeat) -> None:
+        self._seat = seat
+        self.enabled = False
+        self.thermal_fault = False
+        self.last_written_a = 0.0
+        self.writes = 0
+
+    def write(self, current_a: float) -> None:
+        applied = current_a if self.enabled and not self.thermal_fault else 0.0
+        self.last_written_a = current_a
+        self.writes += 1
+        self._seat.apply(applied)
+
+    def enable(self) -> None:
+        self.enabled = True
+
+    def safe(self) -> None:
+        self.last_written_a = 0.0
+        self.enabled = False
+        self._seat.last_current_a = 0.0
+
+    def status(self) -> AmplifierStatus:
+        return AmplifierStatus(enabled=self.enabled, thermal_fault=self.thermal_fault,
+                               fault=False, measured_a=self._seat.last_current_a)
+
+
+class SimBackend(Backend):
+    """The ``sim`` backend: the simulated seat behind the HAL ports."""
+
+    name = "sim"
+
+    def __init__(self, seat: SimulatedSeat) -> None:
+        self.seat = seat
+        self._sensors = SimSensorPort(seat)
+        self._current = SimCurrentPort(seat)
+        self.is_open = False
+
+    @classmethod
+    def from_config(cls, config: Any, **options: Any) -> Self:
+        """Build from a :class:`seatctl.config.Config`; ``motion``/``repeat`` optional."""
+        if not isinstance(config, Config):
+            raise TypeError("the sim backend needs a seatctl Config")
+        return cls(SimulatedSeat(config, motion=options.get("motion"),
+                                 repeat=bool(options.get("repeat", True))))
+
+    @property
+    def sensors(self) -> SimSensorPort:
+        return self._sensors
+
+    @property
+    def current(self) -> SimCurrentPort:
+        return self._current
+
+    def open(self) -> None:
+        self.is_open = True
+
+    def close(self) -> None:
+        self._current.safe()
+        self.is_open = False
+
+    # Fault injection for tests and for commissioning drills.
+    def stop_sensors(self) -> None:
+        """Sensors stop producing samples (a cable pulled, a target stalled)."""
+        self._sensors.producing = False
+
+    def resume_sensors(self) -> None:
+        """Sensors produce again."""
+        self._sensors.producing = True
+
+    def set_thermal_fault(self, active: bool) -> None:
+        """The amplifier reports (or clears) a thermal shutdown."""
+        self._current.thermal_fault = active
+        self._sensors.status_bits = int(SampleStatus.AMPLIFIER_THERMAL) if active else 0
+
+
