@@ -1,0 +1,222 @@
+"""The metrics set of one run: what `simulate`, `compare` and `metrics` report (DESIGN §7, §11)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from seatctl.metrics.comfort import (
+    crest_factor,
+    dominant_frequency_amplitude,
+    fw_rms,
+    mtvv,
+    peak_to_peak,
+    rms,
+    vdv,
+)
+from seatctl.metrics.weighting import apply_wk
+
+#: The metric keys every JSON result carries at its top level (DESIGN §11).
+METRIC_KEYS: tuple[str, ...] = (
+    "fw_rms",
+    "vdv",
+    "mtvv",
+    "crest",
+    "rms_rd",
+    "acc_pp",
+    "rd_pp",
+    "acc_peak",
+    "seat",
+    "i_mean",
+)
+
+#: Unit of each field, for tables.
+UNITS: dict[str, str] = {
+    "fw_rms": "m/s^2",
+    "vdv": "m/s^1.75",
+    "mtvv": "m/s^2",
+    "crest": "-",
+    "rms_rd": "m",
+    "acc_pp": "m/s^2",
+    "rd_pp": "m",
+    "acc_peak": "m/s^2",
+    "seat": "-",
+    "i_mean": "A",
+    "window_start_s": "s",
+    "window_end_s": "s",
+    "dominant_hz": "Hz",
+    "dominant_amp": "m/s^2",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Metrics:
+    """ISO 2631-1 comfort metrics and motion statistics of one record, SI units.
+
+    A field whose input channel was not given is NaN.
+
+    Attributes
+    ----------
+    fw_rms
+        Frequency-weighted (Wk) r.m.s. acceleration a_w, m/s² (ISO 2631-1:1997, 6.1).
+    vdv
+        Vibration dose value, m/s^1.75 (6.3.2).
+    mtvv
+        Maximum transient vibration value, 1 s linear running r.m.s., m/s² (6.3.1).
+    crest
+        Crest factor max|a_w| / a_w (6.2.1).
+    rms_rd
+        r.m.s. of the relative displacement q about static equilibrium, m.
+    acc_pp
+        Peak-to-peak of the unweighted acceleration, m/s².
+    rd_pp
+        Peak-to-peak of q, m.
+    acc_peak
+        max|acc| of the unweighted acceleration, m/s².
+    seat
+        SEAT = a_w(seat) / a_w(base), dimensionless.
+    i_mean
+        Mean commanded damper current, A.
+    window_start_s, window_end_s
+        Evaluation window on the record's clock, s.
+    dominant_hz, dominant_amp
+        Largest spectral peak of the unweighted acceleration (0.5-80 Hz): Hz, m/s².
+    """
+
+    fw_rms: float
+    vdv: float
+    mtvv: float
+    crest: float
+    rms_rd: float
+    acc_pp: float
+    rd_pp: float
+    acc_peak: float
+    seat: float
+    i_mean: float
+    window_start_s: float
+    window_end_s: float
+    dominant_hz: float
+    dominant_amp: float
+
+    def to_dict(self) -> dict[str, float]:
+        """All fields as ``{name: value}``, the DESIGN §11 keys first."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+def _channel(name: str, values: ArrayLike | None, n: int, start: int) -> NDArray[np.float64] | None:
+    if values is None:
+        return None
+    a = np.asarray(values, dtype=float)
+    if a.shape != (n,):
+        raise ValueError(f"{name} has shape {a.shape}, expected ({n},) like acc_seat")
+    return a[start:]
+
+
+def compute_metrics(
+    acc_seat: ArrayLike,
+    fs_hz: float,
+    *,
+    acc_base: ArrayLike | None = None,
+    rel_disp: ArrayLike | None = None,
+    current: ArrayLike | None = None,
+    skip_s: float = 2.0,
+    mtvv_window_s: float = 1.0,
+    t0_s: float = 0.0,
+) -> Metrics:
+    """Compute the metrics set of one record (DESIGN §7; ISO 2631-1:1997, 6).
+
+    Wk is applied to the whole record, causally from rest, and only then is the start-up
+    transient (of the plant and of the filter) cut: every metric is evaluated over the
+    samples from ``skip_s`` on, and that window is reported.
+
+    Parameters
+    ----------
+    acc_seat
+        Seat (upper plate) acceleration in m/s², uniformly sampled at ``fs_hz``.
+    fs_hz
+        Sample rate in Hz.
+    acc_base
+        Base (lower plate) acceleration in m/s²; gives ``seat``.
+    rel_disp
+        Relative displacement q in m; gives ``rms_rd`` and ``rd_pp``.
+    current
+        Commanded damper current in A; gives ``i_mean``.
+    skip_s
+        Start-up time left out of every metric, s.
+    mtvv_window_s
+        Running r.m.s. integration time for MTVV, s.
+    t0_s
+        Time of the first sample, s; the window is reported on this clock.
+
+    Returns
+    -------
+    Metrics
+        NaN for the fields of channels not given (and ``mtvv`` when the window is
+        shorter than ``mtvv_window_s``).
+
+    Raises
+    ------
+    ValueError
+        When the evaluation window is empty or a channel's length differs.
+    """
+    if not (math.isfinite(fs_hz) and fs_hz > 0.0):
+        raise ValueError(f"sample rate must be a positive number, got {fs_hz!r}")
+    seat = np.asarray(acc_seat, dtype=float)
+    if seat.ndim != 1:
+        raise ValueError(f"acc_seat must be 1-D, got shape {seat.shape}")
+    n = seat.size
+    start = max(0, math.ceil(skip_s * fs_hz - 1e-9))
+    if start >= n:
+        raise ValueError(
+            f"record of {n / fs_hz:g} s leaves nothing after skipping the first {skip_s:g} s"
+        )
+    base = _channel("acc_base", acc_base, n, 0)
+    rd = _channel("rel_disp", rel_disp, n, start)
+    cur = _channel("current", current, n, start)
+
+    seat_w = apply_wk(seat, fs_hz)[start:]
+    seat_win = seat[start:]
+    seat_fw = fw_rms(seat_w)
+    if base is None:
+        seat_ratio = math.nan
+    else:
+        base_fw = fw_rms(apply_wk(base, fs_hz)[start:])
+        seat_ratio = seat_fw / base_fw if base_fw > 0.0 else math.nan
+    dom_hz, dom_amp = dominant_frequency_amplitude(seat_win, fs_hz)
+    return Metrics(
+        fw_rms=seat_fw,
+        vdv=vdv(seat_w, fs_hz),
+        mtvv=mtvv(seat_w, fs_hz, mtvv_window_s),
+        crest=crest_factor(seat_w),
+        rms_rd=rms(rd) if rd is not None else math.nan,
+        acc_pp=peak_to_peak(seat_win),
+        rd_pp=peak_to_peak(rd) if rd is not None else math.nan,
+        acc_peak=float(np.max(np.abs(seat_win))),
+        seat=seat_ratio,
+        i_mean=float(np.mean(cur)) if cur is not None else math.nan,
+        window_start_s=t0_s + start / fs_hz,
+        window_end_s=t0_s + n / fs_hz,
+        dominant_hz=dom_hz,
+        dominant_amp=dom_amp,
+    )
+
+
+def base_metrics(
+    acc_base: ArrayLike,
+    fs_hz: float,
+    *,
+    skip_s: float = 2.0,
+    mtvv_window_s: float = 1.0,
+    t0_s: float = 0.0,
+) -> Metrics:
+    """The same metrics set for the base (excitation) acceleration on its own.
+
+    ``fw_rms``, ``vdv``, ``mtvv``, ``crest``, ``acc_pp``, ``acc_peak`` and the dominant
+    frequency describe the base signal; ``seat``, ``rms_rd``, ``rd_pp`` and ``i_mean``
+    are NaN. Parameters as in :func:`compute_metrics`.
+    """
+    return compute_metrics(acc_base, fs_hz, skip_s=skip_s, mtvv_window_s=mtvv_window_s, t0_s=t0_s)
