@@ -9,8 +9,9 @@ upper band edge. The synthesis:
    — the samples are a stationary Gaussian process with that PSD;
 2. displacement and velocity by frequency-domain integration, bins below 0.5 Hz removed
    so the displacement does not drift (:func:`kinematics_from_spectrum`);
-3. a raised-cosine taper of ``taper_s`` at each end, applied to the displacement with
-   exact product-rule derivatives, so the base starts and ends at rest;
+3. a cosine taper of ``taper_s`` at each end, applied to the displacement with exact
+   product-rule derivatives, so the base starts and ends at rest
+   (:func:`apply_end_taper`);
 4. one scale factor on all three so the final acceleration's r.m.s. over the class band
    equals the target exactly.
 """
@@ -165,7 +166,7 @@ def iso7096(
     seed
         Seed of ``numpy.random.default_rng``; the same seed gives the same signal.
     taper_s
-        Raised-cosine fade at each end [s].
+        Cosine fade at each end [s] (:func:`apply_end_taper`).
     highpass_hz
         Content below this is removed from all three signals so displacement does not
         drift [Hz].

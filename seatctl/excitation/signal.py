@@ -291,12 +291,15 @@ def from_displacement(
 def apply_end_taper(
     z: FloatArray, zd: FloatArray, zdd: FloatArray, taper_s: float, period_s: float
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Fade displacement in and out with a raised-cosine window, keeping derivatives exact.
+    """Fade displacement in and out over ``taper_s`` at each end, keeping derivatives exact.
 
-    ``w(t) = (1 - cos(pi t / taper_s)) / 2`` over the first ``taper_s`` seconds, mirrored
-    at the end. The window multiplies the displacement and the product rule gives
-    velocity and acceleration (``zd' = w' z + w zd``, ``zdd' = w'' z + 2 w' zd + w zdd``),
-    so the seat starts and ends at rest (z = zd = 0) and the three stay consistent.
+    The window is the cosine taper ``w(u) = u - sin(2 pi u) / (2 pi)``, ``u = t / taper_s``,
+    mirrored at the end. Its slope ``w' = (1 - cos(2 pi u)) / taper_s`` is a raised cosine,
+    so w, w' and w'' are all continuous: unlike a raised-cosine window on displacement it
+    puts no step into the acceleration where the taper ends, and the base starts and ends
+    with z = zd = zdd = 0. The product rule gives the derivatives
+    (``zd' = w' z + w zd``, ``zdd' = w'' z + 2 w' zd + w zdd``), so the three stay
+    consistent.
 
     Parameters
     ----------
@@ -322,13 +325,14 @@ def apply_end_taper(
     w = np.ones(n)
     dw = np.zeros(n)
     ddw = np.zeros(n)
-    k = np.pi / taper
+    two_pi = 2.0 * np.pi
     for tau, sign in ((t, 1.0), (total - t, -1.0)):
         inside = tau < taper
-        w[inside] = 0.5 * (1.0 - np.cos(k * tau[inside]))
+        u = tau[inside] / taper
+        w[inside] = u - np.sin(two_pi * u) / two_pi
         # d/dt of the mirrored end carries the chain-rule sign of tau = total - t.
-        dw[inside] = sign * 0.5 * k * np.sin(k * tau[inside])
-        ddw[inside] = 0.5 * k * k * np.cos(k * tau[inside])
+        dw[inside] = sign * (1.0 - np.cos(two_pi * u)) / taper
+        ddw[inside] = two_pi * np.sin(two_pi * u) / taper**2
     return (
         w * z,
         dw * z + w * zd,
