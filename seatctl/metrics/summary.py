@@ -82,7 +82,8 @@ class Metrics:
     i_mean
         Mean commanded damper current, A.
     window_start_s, window_end_s
-        Evaluation window on the record's clock, s.
+        Evaluation window on the record's clock, s: from the first sample used to one
+        sample period after the last, so that end - start is the evaluated duration.
     dominant_hz, dominant_amp
         Largest spectral peak of the unweighted acceleration (0.5-80 Hz): Hz, m/s².
     """
