@@ -10,7 +10,6 @@ numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +38,7 @@ from seatctl.control.params import (
 )
 from seatctl.excitation import BaseMotion, make_excitation
 from seatctl.jit import kernel
+from seatctl.metrics.summary import Metrics, base_metrics, compute_metrics
 from seatctl.model.plant import (
     IA,
     Q,
@@ -187,16 +187,45 @@ def simulate_trace(config: Config, *, ideal_sensors: bool = False,
     )
 
 
-def trace_metrics(trace: SimulationTrace, config: Config) -> dict[str, Any]:
-    """DESIGN.md 11 metrics of a trace (seat vs. base), evaluation window from config."""
-    from seatctl.metrics.summary import compute_metrics
+@dataclass(frozen=True, slots=True)
+class SimulationResult:
+    """A simulated run: its trace, the seat metrics and the excitation's own metrics.
 
+    Metrics are computed on the channels as the sensors measured them, as on a rig and as
+    ``seatctl run`` computes them; the trace also keeps the true values for plots.
+    """
+
+    trace: SimulationTrace
+    metrics: Metrics
+    base: Metrics
+
+
+def trace_metrics(trace: SimulationTrace, config: Config) -> tuple[Metrics, Metrics]:
+    """DESIGN.md 11 metrics of a trace (seat vs. base) and of its base motion alone."""
     fs = 1.0 / trace.period_s
-    m = compute_metrics(
-        trace.channel("acc_seat"), fs, acc_base=trace.channel("acc_base"),
-        rel_disp=trace.channel("rel_disp"), current=trace.channel("i_cmd"),
+    seat = compute_metrics(
+        trace.channel("acc_seat_meas"), fs, acc_base=trace.channel("acc_base_meas"),
+        rel_disp=trace.channel("rel_disp_meas"), current=trace.channel("i_cmd"),
         skip_s=config.metrics.skip_s, mtvv_window_s=config.metrics.mtvv_window_s,
     )
-    return m.to_dict()
+    base = base_metrics(trace.channel("acc_base_meas"), fs, skip_s=config.metrics.skip_s,
+                        mtvv_window_s=config.metrics.mtvv_window_s)
+    return seat, base
 
 
+def simulate(config: Config, *, ideal_sensors: bool = False,
+             motion: BaseMotion | None = None) -> SimulationResult:
+    """Simulate the configured case and compute its metrics (``seatctl simulate``).
+
+    Parameters
+    ----------
+    config
+        Resolved configuration.
+    ideal_sensors
+        Bypass the estimator with the true state (analysis only).
+    motion
+        Base motion instead of ``config.excitation``.
+    """
+    trace = simulate_trace(config, ideal_sensors=ideal_sensors, motion=motion)
+    seat, base = trace_metrics(trace, config)
+    return SimulationResult(trace=trace, metrics=seat, base=base)

@@ -21,6 +21,7 @@ from seatctl.jit import kernel
 REASON_NONE, REASON_NONFINITE, REASON_STALE, REASON_OUT_OF_RANGE, REASON_OVERRUN = range(5)
 REASON_AMPLIFIER = 5
 REASON_NAMES = ("none", "nonfinite", "stale", "out_of_range", "overrun", "amplifier")
+_N_REASONS = len(REASON_NAMES)
 
 # State vector layout.
 _STALE, _CLEAN, _OVERRUNS, _LATCHED, LAST_COMMAND, _RESET, _ACTIVE = range(7)
@@ -147,6 +148,15 @@ def watchdog_step(state: NDArray[np.float64], p: WatchdogParams, fresh: bool,
 def watchdog_wants_reset(state: NDArray[np.float64]) -> bool:
     """The last tick saw a non-finite command: the controller must be reset."""
     return state[_RESET] != 0.0
+
+
+@kernel
+def total_trips(state: NDArray[np.float64]) -> int:
+    """Trips of every reason so far (the UDP command packet carries this)."""
+    total = 0.0
+    for i in range(1, _N_REASONS):
+        total += state[_COUNTS + i]
+    return int(total)
 
 
 def trip_counts(state: NDArray[np.float64]) -> dict[str, int]:

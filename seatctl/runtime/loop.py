@@ -1,0 +1,432 @@
+"""The controller daemon: lifecycle and the 1 kHz loop (DESIGN.md 8).
+
+configure -> activate -> run -> deactivate -> close, as ros2_control's hardware
+lifecycle. Each tick is read -> :func:`seatctl.runtime.tick.control_tick` -> write; the
+safe stop (0 A, amplifier disabled) is done by the driver's own ``safe()`` in
+:meth:`ControlDaemon.deactivate`, which runs on a normal stop, a signal and any exception.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from hal import Backend, SampleStatus, backend_class
+from hal.errors import HalConfigurationError, HalError
+from seatctl import __version__
+from seatctl.config import Config, to_dict
+from seatctl.control.estimator import (
+    EST_QD,
+    EST_X,
+    EST_XD,
+    EST_ZD,
+    ESTIMATE_SIZE,
+    estimator_calibrate,
+    estimator_finish_calibration,
+    estimator_params,
+    new_estimator_state,
+)
+from seatctl.control.params import RECORD_NAMES, RECORD_SIZE
+from seatctl.control.controller import Controller
+from seatctl.errors import ConfigError
+from seatctl.runtime.clock import Clock, MonotonicClock, VirtualClock
+from seatctl.runtime.log import get_logger
+from seatctl.runtime.metrics_buffer import MetricsBuffer
+from seatctl.runtime.realtime import apply_realtime, frozen_gc
+from seatctl.runtime.scheduler import Scheduler
+from seatctl.runtime.sdnotify import SdNotifier
+from seatctl.runtime.tick import control_tick
+from seatctl.runtime.timing import TimingStats
+from seatctl.runtime.watchdog import (
+    is_latched,
+    new_watchdog_state,
+    total_trips,
+    trip_counts,
+    watchdog_params,
+)
+
+#: Columns of a daemon recording, one row per tick.
+RECORD_CHANNELS: tuple[str, ...] = (
+    "t", "seq", "acc_seat", "acc_base", "rel_disp", "i_meas", "i_cmd",
+    *RECORD_NAMES,
+    "est_x", "est_xd", "est_zd", "est_qd",
+    "wake_latency_s", "compute_s", "missed", "fresh", "latched",
+)
+_COL = {name: i for i, name in enumerate(RECORD_CHANNELS)}
+
+_AMPLIFIER_FAULT_BITS = int(SampleStatus.AMPLIFIER_THERMAL | SampleStatus.AMPLIFIER_FAULT)
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """What a daemon run reports at the end."""
+
+    ticks: int
+    duration_s: float
+    stopped_by: str
+    metrics: dict[str, Any]
+    timing: dict[str, Any]
+    watchdog_trips: dict[str, int]
+    backend_counters: dict[str, int]
+    refused_privileges: list[str] = field(default_factory=list)
+    record_path: str | None = None
+    final_current_a: float = 0.0
+    amplifier_enabled_at_exit: bool = False
+
+
+class StopFlag:
+    """Set by a signal handler or a test; the loop checks it once per tick."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def set(self, reason: str) -> None:
+        """Ask the loop to stop at the next tick."""
+        if self.reason is None:
+            self.reason = reason
+
+    def __bool__(self) -> bool:
+        return self.reason is not None
+
+
+@contextmanager
+def stop_on_signals(flag: StopFlag) -> Iterator[None]:
+    """Turn SIGTERM and SIGINT into a loop stop (the safe stop runs in the loop's finally)."""
+
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        flag.set(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def open_backend(config: Config, **options: Any) -> Backend:
+    """Build the configured backend through the registry (never imported directly)."""
+    try:
+        cls = backend_class(config.backend.name)
+    except HalConfigurationError as exc:
+        raise ConfigError("backend.name", str(exc)) from exc
+    return cls.from_config(config, **options)
+
+
+class ControlDaemon:
+    """The controller daemon around one backend.
+
+    Parameters
+    ----------
+    config
+        Resolved configuration.
+    backend
+        The HAL backend (built with :func:`open_backend` unless a test passes its own).
+    clock
+        Time source; defaults to the monotonic clock, or a virtual clock when
+        ``runtime.clock`` is ``virtual``.
+    recorder
+        Optional object with ``append(row)`` and ``close()`` (see
+        :mod:`seatctl.runtime.recorder`).
+    """
+
+    def __init__(self, config: Config, backend: Backend, clock: Clock | None = None,
+                 recorder: Any = None) -> None:
+        self.config = config
+        self.backend = backend
+        self.log = get_logger("seatctl.daemon")
+        period_s = config.runtime.period_s
+        self.is_virtual = config.runtime.clock == "virtual"
+        if clock is None:
+            clock = VirtualClock() if self.is_virtual else MonotonicClock(config.runtime.spin_s)
+        self.clock = clock
+        self.scheduler = Scheduler(period_s, clock)
+        self.controller = Controller(config)
+        self.est_params = estimator_params(config.estimator, period_s)
+        self.est_state = new_estimator_state()
+        self.wd_params = watchdog_params(config.watchdog)
+        self.wd_state = new_watchdog_state()
+        self.estimate = np.zeros(ESTIMATE_SIZE)
+        self.timing = TimingStats(period_s)
+        self.metrics_buffer = MetricsBuffer()
+        self.recorder = recorder
+        self.row = np.zeros(len(RECORD_CHANNELS))
+        self.notifier = SdNotifier(log=self.log)
+        self.input_paced = config.runtime.pacing == "input"
+        self.active = False
+        self.ticks = 0
+        self.refused: list[str] = []
+        self.last_current_a = 0.0
+
+    # -- lifecycle -------------------------------------------------------------------
+    def activate(self) -> None:
+        """Open the link, measure sensor offsets at rest with 0 A, enable the amplifier."""
+        self.backend.open()
+        self.active = True
+        current = self.backend.current
+        current.safe()
+        rest_ticks = int(round(self.config.estimator.offset_window_s
+                               / self.config.runtime.period_s))
+        sensors = self.backend.sensors
+        timeout = self._read_timeout()
+        self.scheduler.start()
+        seen = 0
+        # Bounded: a dead link must not hang activation forever.
+        for _ in range(rest_ticks * 4 + 1000):
+            if seen >= rest_ticks:
+                break
+            if not self.input_paced:
+                self.scheduler.wait()
+            sample = sensors.read(timeout)
+            if sample is not None:
+                estimator_calibrate(self.est_state, sample.acc_seat, sample.acc_base,
+                                    sample.rel_disp)
+                seen += 1
+            current.write(0.0)
+        if seen < rest_ticks:
+            raise HalError(f"only {seen} of {rest_ticks} samples arrived during activation")
+        estimator_finish_calibration(self.est_state)
+        current.enable()
+        self.notifier.ready(status="activated")
+        self.log.info("activated", backend=self.config.backend.name,
+                      controller=self.config.controller.name, offset_samples=seen)
+
+    def deactivate(self) -> None:
+        """0 A and amplifier disabled, through the driver; safe to call twice."""
+        if not self.active:
+            return
+        self.active = False
+        try:
+            self.backend.current.safe()
+        finally:
+            self.last_current_a = 0.0
+            self.notifier.stopping()
+
+    def close(self) -> None:
+        """Release the link and the recording (the backend's close makes safe again)."""
+        try:
+            self.backend.close()
+        finally:
+            if self.recorder is not None:
+                self.recorder.close()
+            self.notifier.close()
+
+    # -- the loop --------------------------------------------------------------------
+    def _read_timeout(self) -> float:
+        if self.is_virtual:
+            return 0.0
+        if self.input_paced:
+            return self.config.runtime.input_timeout_s
+        return 0.0
+
+    def run(self, max_ticks: int | None, stop: StopFlag,
+            tick_hook: Callable[[int], None] | None = None) -> str:
+        """Run ticks until ``max_ticks`` or ``stop``; returns why it stopped.
+
+        Parameters
+        ----------
+        max_ticks
+            Number of ticks to run; ``None`` runs until stopped.
+        stop
+            Checked once per tick.
+        tick_hook
+            Called after each tick's write (tests and fault drills inject faults here).
+        """
+        rt = self.config.runtime
+        self.refused = apply_realtime(rt.rt_priority, rt.cpu, rt.lock_memory, self.log)
+        status_every = max(1, int(rt.status_interval_s / rt.period_s))
+        ping_s = self.notifier.ping_interval_s()
+        ping_every = max(1, int(ping_s / rt.period_s)) if ping_s else 0
+        gc_guard = frozen_gc() if rt.freeze_gc else _no_gc_guard()
+        with gc_guard:
+            return self._loop(max_ticks, stop, tick_hook, status_every, ping_every)
+
+    def _loop(self, max_ticks: int | None, stop: StopFlag,
+              tick_hook: Callable[[int], None] | None, status_every: int,
+              ping_every: int) -> str:
+        backend = self.backend
+        sensors = backend.sensors
+        current_port = backend.current
+        scheduler = self.scheduler
+        perf = time.perf_counter
+        timeout = self._read_timeout()
+        ep, est_state = self.est_params, self.est_state
+        cp, ctrl_state = self.controller.params, self.controller.state
+        wp, wd_state = self.wd_params, self.wd_state
+        est, rec = self.estimate, self.controller.record
+        row = self.row
+        recorder = self.recorder
+        buffer = self.metrics_buffer
+        timing = self.timing
+        period_s = self.config.runtime.period_s
+        nan = math.nan
+        scheduler.start()
+        tick = 0
+        while max_ticks is None or tick < max_ticks:
+            if stop:
+                return stop.reason or "stop"
+            if self.input_paced:
+                wake_latency_s, missed = 0.0, 0
+            else:
+                timing_info = scheduler.wait()
+                wake_latency_s, missed = timing_info.wake_latency_s, timing_info.missed
+            t_read = perf()
+            sample = sensors.read(timeout)
+            fresh = sample is not None
+            amplifier_fault = False
+            if sample is not None:
+                acc_seat, acc_base, rel_disp = sample.acc_seat, sample.acc_base, sample.rel_disp
+                amplifier_fault = bool(sample.status & _AMPLIFIER_FAULT_BITS)
+            else:
+                acc_seat = acc_base = rel_disp = nan
+            status = current_port.status()
+            if status.thermal_fault or status.fault:
+                amplifier_fault = True
+            latched = is_latched(wd_state)
+            backend.report_host_state(latched, total_trips(wd_state))
+            current = control_tick(ep, est_state, cp, ctrl_state, wp, wd_state, fresh, False,
+                                   acc_seat, acc_base, rel_disp, missed > 0,
+                                   amplifier_fault, est, rec)
+            current_port.write(current)
+            compute_s = perf() - t_read
+            self.last_current_a = current
+            timing.record(wake_latency_s, compute_s, missed)
+            if fresh:
+                buffer.append(acc_seat, acc_base, rel_disp, current)
+            if recorder is not None:
+                row[0] = tick * period_s
+                row[1] = sample.seq if sample is not None else -1
+                row[2] = acc_seat
+                row[3] = acc_base
+                row[4] = rel_disp
+                row[5] = sample.i_meas if sample is not None else nan
+                row[6] = current
+                row[7:7 + RECORD_SIZE] = rec
+                base = 7 + RECORD_SIZE
+                row[base] = est[EST_X]
+                row[base + 1] = est[EST_XD]
+                row[base + 2] = est[EST_ZD]
+                row[base + 3] = est[EST_QD]
+                row[base + 4] = wake_latency_s
+                row[base + 5] = compute_s
+                row[base + 6] = missed
+                row[base + 7] = 1.0 if fresh else 0.0
+                row[base + 8] = 1.0 if latched else 0.0
+                recorder.append(row)
+            tick += 1
+            self.ticks = tick
+            if ping_every and tick % ping_every == 0:
+                self.notifier.watchdog()
+            if tick % status_every == 0:
+                self._report_window()
+            if tick_hook is not None:
+                tick_hook(tick)
+        return "duration"
+
+    def _report_window(self) -> None:
+        window = self.timing.snapshot_and_reset_window()
+        trips = trip_counts(self.wd_state)
+        self.log.info("loop", ticks=self.ticks, **window, trips=sum(trips.values()))
+        wake = window.get("wake_p99_s", math.nan)
+        compute = window.get("compute_p99_s", math.nan)
+        self.notifier.status(
+            f"ticks={self.ticks} wake_p99={wake * 1e6:.0f}us compute_p99={compute * 1e6:.0f}us "
+            f"overruns={self.timing.overruns} trips={sum(trips.values())} "
+            f"i={self.last_current_a:.2f}A"
+        )
+
+
+@contextmanager
+def _no_gc_guard() -> Iterator[None]:
+    yield
+
+
+def run_daemon(config: Config, *, duration_s: float | None = None,
+               record: str | Path | None = None, backend: Backend | None = None,
+               clock: Clock | None = None, stop: StopFlag | None = None,
+               tick_hook: Callable[[int], None] | None = None,
+               handle_signals: bool = True) -> RunResult:
+    """Configure, activate, run and safely stop the daemon; the library face of ``run``.
+
+    Parameters
+    ----------
+    config
+        Resolved configuration.
+    duration_s
+        Run time after activation [s]; ``None`` runs until a signal or ``stop``.
+    record
+        HDF5 file to record every tick into.
+    backend, clock
+        Overrides for tests (default: the configured backend and clock).
+    stop
+        External stop flag; SIGTERM/SIGINT also set it when ``handle_signals``.
+    tick_hook
+        Called after every tick (fault injection in tests).
+    handle_signals
+        Install SIGTERM/SIGINT handlers (only possible in the main thread).
+
+    Returns
+    -------
+    RunResult
+        Metrics, timing figures, watchdog trips and backend counters.
+    """
+    from seatctl.metrics.summary import compute_metrics
+
+    period_s = config.runtime.period_s
+    if backend is None:
+        backend = open_backend(config)
+    recorder = None
+    if record is not None:
+        from seatctl.runtime.recorder import Recorder
+
+        attrs = {"config": to_dict(config), "seatctl_version": __version__,
+                 "period_s": period_s, "backend": config.backend.name,
+                 "controller": config.controller.name}
+        recorder = Recorder(Path(record), RECORD_CHANNELS, attrs,
+                            flush_interval_s=config.recorder.flush_interval_s)
+    daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder)
+    stop = stop if stop is not None else StopFlag()
+    max_ticks = None if duration_s is None else int(round(duration_s / period_s))
+    stopped_by = "error"
+    start = time.monotonic()
+    guard = stop_on_signals(stop) if handle_signals else _no_gc_guard()
+    with guard:
+        try:
+            daemon.activate()
+            stopped_by = daemon.run(max_ticks, stop, tick_hook)
+        finally:
+            try:
+                daemon.deactivate()
+            finally:
+                daemon.close()
+    data = daemon.metrics_buffer.array()
+    metrics: dict[str, Any] = {}
+    if len(data) > int(config.metrics.skip_s / period_s) + 10:
+        metrics = compute_metrics(
+            data[:, 0], 1.0 / period_s, acc_base=data[:, 1], rel_disp=data[:, 2],
+            current=data[:, 3], skip_s=config.metrics.skip_s,
+            mtvv_window_s=config.metrics.mtvv_window_s,
+        ).to_dict()
+    status = backend.current.status()
+    return RunResult(
+        ticks=daemon.ticks,
+        duration_s=time.monotonic() - start,
+        stopped_by=stopped_by,
+        metrics=metrics,
+        timing=daemon.timing.summary(),
+        watchdog_trips=trip_counts(daemon.wd_state),
+        backend_counters=backend.counters(),
+        refused_privileges=daemon.refused,
+        record_path=str(record) if record is not None else None,
+        final_current_a=daemon.last_current_a,
+        amplifier_enabled_at_exit=status.enabled,
+    )
