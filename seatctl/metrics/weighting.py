@@ -1,6 +1,6 @@
 """ISO 2631-1 frequency weighting Wk (vertical, seated) as second-order sections.
 
-ISO 2631-1:1997, Annex A (Table A.2 parameters; filter definition as in ISO 8041) writes
+ISO 2631-1:1997, Annex A (the filter definition ISO 8041 also uses) writes
 Wk as the product of four analog second-order sections, ω = 2πf:
 
 - band-limiting high-pass  H_h = s² / (s² + ω1 s/Q1 + ω1²),        f1 = 0.4 Hz,
@@ -78,7 +78,7 @@ def _w(f_hz: float) -> float:
 
 
 def wk_analog_sections() -> tuple[AnalogSection, ...]:
-    """The four analog sections of Wk (ISO 2631-1:1997, Annex A, Table A.2).
+    """The four analog sections of Wk (ISO 2631-1:1997, Annex A).
 
     Returns
     -------
