@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 from collections.abc import Sequence
 
 from seatctl import __version__
@@ -89,6 +90,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("seatctl: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a hardware fault or a bug: the safe stop already ran
+        from hal.errors import HalError
+
+        if not isinstance(exc, HalError):
+            traceback.print_exc()
+        print(f"seatctl: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_RUNTIME
 
 
 if __name__ == "__main__":  # pragma: no cover

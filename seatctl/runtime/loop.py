@@ -23,7 +23,7 @@ import numpy as np
 from hal import Backend, SampleStatus, backend_class
 from hal.errors import HalConfigurationError, HalError
 from seatctl import __version__
-from seatctl.config import Config, to_dict
+from seatctl.config import Config
 from seatctl.control.estimator import (
     EST_QD,
     EST_X,
@@ -335,7 +335,7 @@ class ControlDaemon:
     def _report_window(self) -> None:
         window = self.timing.snapshot_and_reset_window()
         trips = trip_counts(self.wd_state)
-        self.log.info("loop", ticks=self.ticks, **window, trips=sum(trips.values()))
+        self.log.info("loop", total_ticks=self.ticks, trips=sum(trips.values()), **window)
         wake = window.get("wake_p99_s", math.nan)
         compute = window.get("compute_p99_s", math.nan)
         self.notifier.status(
@@ -386,13 +386,14 @@ def run_daemon(config: Config, *, duration_s: float | None = None,
         backend = open_backend(config)
     recorder = None
     if record is not None:
-        from seatctl.runtime.recorder import Recorder
+        from seatctl.runtime.recorder import Recorder, config_attrs
 
-        attrs = {"config": to_dict(config), "seatctl_version": __version__,
-                 "period_s": period_s, "backend": config.backend.name,
-                 "controller": config.controller.name}
+        attrs = config_attrs(config)
+        attrs.update(seatctl_version=__version__, backend=config.backend.name,
+                     controller=config.controller.name, excitation=config.excitation.name)
         recorder = Recorder(Path(record), RECORD_CHANNELS, attrs,
-                            flush_interval_s=config.recorder.flush_interval_s)
+                            flush_interval_s=config.recorder.flush_interval_s,
+                            period_s=period_s)
     daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder)
     stop = stop if stop is not None else StopFlag()
     max_ticks = None if duration_s is None else int(round(duration_s / period_s))

@@ -1,0 +1,108 @@
+"""``seatctl run``: the controller daemon, the main job."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
+from seatctl.commands.options import add_case_options, case_overrides
+from seatctl.errors import UsageError
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add the ``run`` subcommand."""
+    p = sub.add_parser(
+        "run", help="run the 1 kHz controller daemon",
+        description="Run the controller on a backend until --duration ends or SIGTERM/SIGINT "
+        "arrives, then stop safely (0 A, amplifier disabled) and print a summary.",
+    )
+    add_config_options(p)
+    p.add_argument("--backend", metavar="NAME",
+                   help="HAL backend: sim, udp, can, serial or a plugin (backend.name)")
+    add_case_options(p)
+    p.add_argument("--record", metavar="FILE.h5", help="record every tick into an HDF5 file")
+    p.add_argument("--clock", choices=("real", "virtual"),
+                   help="real time, or as fast as possible (runtime.clock)")
+    p.add_argument("--pacing", choices=("clock", "input"),
+                   help="wake on the timer or on each sensor packet (runtime.pacing)")
+    p.add_argument("--log-level", default="info",
+                   choices=("debug", "info", "warning", "error"))
+    p.set_defaults(handler=run)
+
+
+def _overrides(args: argparse.Namespace) -> list[str]:
+    out = case_overrides(args)
+    if args.backend is not None:
+        out.append(f"backend.name={args.backend}")
+    if args.clock is not None:
+        out.append(f"runtime.clock={args.clock}")
+    if args.pacing is not None:
+        out.append(f"runtime.pacing={args.pacing}")
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``seatctl run``."""
+    from hal import available_backends
+    from seatctl.runtime.log import configure_logging
+    from seatctl.runtime.loop import run_daemon
+
+    config = config_from_args(args, _overrides(args))
+    if config.backend.name not in available_backends():
+        from seatctl.errors import ConfigError
+
+        raise ConfigError("backend.name", f"unknown backend '{config.backend.name}'",
+                          available_backends())
+    if config.backend.name == "sim" and config.runtime.pacing == "input":
+        raise UsageError("the sim backend has no packets to pace on: use --pacing clock")
+    configure_logging(args.log_level)
+    duration = args.duration
+    if duration is None and config.runtime.clock == "virtual":
+        duration = config.excitation.duration_s  # a virtual run must end by itself
+    result = run_daemon(config, duration_s=duration, record=args.record)
+    payload: dict[str, Any] = dict(result.metrics)
+    payload.update({
+        "ticks": result.ticks,
+        "stopped_by": result.stopped_by,
+        "backend": config.backend.name,
+        "controller": config.controller.name,
+        "clock": config.runtime.clock,
+        "timing": result.timing,
+        "watchdog_trips": result.watchdog_trips,
+        "backend_counters": result.backend_counters,
+        "refused_privileges": result.refused_privileges,
+        "final_current_a": result.final_current_a,
+        "record": result.record_path,
+    })
+    if args.json:
+        print_json(payload)
+    else:
+        _print_summary(payload)
+    return 0
+
+
+def _print_summary(payload: dict[str, Any]) -> None:
+    print(f"seatctl run: {payload['controller']} on {payload['backend']} "
+          f"({payload['clock']} clock), {payload['ticks']} ticks, stopped by "
+          f"{payload['stopped_by']}, final current {payload['final_current_a']:.3f} A")
+    keys = ("fw_rms", "vdv", "mtvv", "crest", "rms_rd", "acc_pp", "rd_pp", "acc_peak", "seat",
+            "i_mean")
+    metrics = {k: payload[k] for k in keys if k in payload}
+    if metrics:
+        print_table(metrics, "metrics:")
+    t = payload["timing"]
+    us = 1e6
+    print("timing (this machine):")
+    for what in ("wake", "compute"):
+        print(f"  {what:<8} p50 {t[f'{what}_p50_s'] * us:8.1f} us  p99 {t[f'{what}_p99_s'] * us:8.1f}"
+              f" us  p99.9 {t[f'{what}_p999_s'] * us:8.1f} us  max {t[f'{what}_max_s'] * us:8.1f} us")
+    print(f"  overruns {t['overruns']} (missed slots {t['missed_slots']})")
+    trips = payload["watchdog_trips"]
+    print("watchdog trips: " + ", ".join(f"{k} {v}" for k, v in trips.items()))
+    if payload["backend_counters"]:
+        print("backend: " + ", ".join(f"{k} {v}" for k, v in payload["backend_counters"].items()))
+    if payload["refused_privileges"]:
+        print("refused privileges: " + ", ".join(payload["refused_privileges"]))
+    if payload["record"]:
+        print(f"recorded {payload['record']}")
