@@ -302,17 +302,16 @@ def fit_damper(
     bounds = parameter_bounds(fit_tests, current_model)
     notes: list[str] = []
     names = list(bounds)
-    currents = {round(t.nominal_current_a, 6) for t in fit_tests}
-    if len(currents) < 2:
+    current = np.concatenate([t.current_a for t in fit_tests])
+    spread_a = float(np.ptp(current))
+    if spread_a < max(1e-3, 0.05 * float(np.max(np.abs(current)))):
         # One current level cannot separate k1 I from b1 (nor k2 I from b2): hold the
         # per-ampere terms at zero so b1, b2 carry the whole force at that current.
         names = [n for n in names if n not in ("k1", "k2", "i_sat")]
         notes.append(
-            f"all fitted tests are at {next(iter(currents)):g} A: k1 and k2 cannot be "
+            f"all fitted tests are at {float(np.median(current)):g} A: k1 and k2 cannot be "
             "identified and are 0; b1 and b2 describe the damper at that current only"
         )
-
-    current = np.concatenate([t.current_a for t in fit_tests])
     x = np.concatenate([t.x_m for t in fit_tests])
     v = np.concatenate([t.v_m_s for t in fit_tests])
     force = np.concatenate([t.force_n for t in fit_tests])
