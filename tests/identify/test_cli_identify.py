@@ -12,7 +12,7 @@ import yaml
 from identify_helpers import DATA_DIR, FIXTURES
 
 from seatctl.cli import main
-from seatctl.config import DamperConfig, load_config
+from seatctl.config import DamperConfig, load_config, to_dict
 
 FIXTURE = FIXTURES / "damper_8mm_2hz.csv"
 PARAMS = ("b1", "k1", "b2", "k2", "alpha3", "k", "f0")
@@ -42,7 +42,7 @@ def test_damper_json_fragment_and_plots(tmp_path: Path, capsys: pytest.CaptureFi
     assert set(payload["nrmse"]) == {FIXTURE.name}
     fragment = yaml.safe_load(out.read_text())
     assert list(fragment) == ["plant"] and list(fragment["plant"]) == ["damper"]
-    assert set(fragment["plant"]["damper"]) == set(DamperConfig.__dataclass_fields__)
+    assert set(fragment["plant"]["damper"]) == set(to_dict(DamperConfig()))
     merged = load_config(out)
     assert merged.plant.damper.alpha3 == pytest.approx(payload["alpha3"])
     assert (plots / "damper_8mm_2hz.png").stat().st_size > 10_000
