@@ -1,0 +1,25 @@
+# seatctl on a Speedgoat target over UDP (DESIGN.md 10, `udp`).
+# Keys not set here take the defaults of configs/paper.yaml's schema (the paper's seat,
+# ABC-C, watchdog limits). Every key can be overridden: --set backend.udp.peer=10.0.0.2:25000
+#
+# Commission first against the fake target on this PC:
+#   seatctl fake-target --config configs/rig-udp.yaml --status-file fake.jsonl &
+#   seatctl run --config configs/rig-udp.yaml
+
+backend:
+  name: udp
+  udp:
+    bind: 127.0.0.1:25001      # host:port this daemon listens on (sensor packets arrive here)
+    peer: 127.0.0.1:25000      # host:port of the target; datagrams from anyone else are refused
+  amplifier:                   # OPA549 stage behind the target's analog out
+    transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage)
+    offset_v: 0.0              # input volts at 0 A (measure it with the coil connected)
+    v_max: 10.0                # analog out range, +/- V
+
+runtime:
+  pacing: input                # the target's sensor packets pace the loop
+  input_timeout_s: 0.001       # a missing packet counts as a stale tick after one period
+
+watchdog:
+  i_max_a: 2.0
+  stale_ticks: 5               # 5 missing packets (5 ms) -> 0 A

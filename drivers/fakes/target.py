@@ -1,0 +1,205 @@
+"""A Speedgoat-style target behind the UDP protocol, running the simulated seat.
+
+Each tick (1 kHz on absolute deadlines): drain the socket and keep the newest valid
+command packet, advance the seat one tick with the current it asks for (or 0 A: heartbeat
+timeout, amplifier disabled, thermal shutdown), then send the sensor packet of the new
+tick to the host. A host that answers each sensor packet before the next tick therefore
+drives the seat exactly as the virtual-clock simulation does: the command answering
+sample k is held over tick k -> k+1.
+
+Commands are validated with the same rules as the host applies to sensor packets
+(size, magic, version, type, CRC, advancing ``seq``, configured sender) and a rejected
+command never reaches the seat; rejections are counted by reason in the summary.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+from typing import Any
+
+from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
+from drivers.fakes.pacer import Pacer
+from drivers.speedgoat import RESYNC_AFTER_S, Address, resolve_ipv4
+from drivers.speedgoat_protocol import (
+    PACKET_SIZE,
+    CommandPacket,
+    Reject,
+    SensorPacket,
+    decode_command,
+    pack_sensor,
+    seq_advances,
+)
+from seatctl.config import Config
+
+_RECV_SIZE = PACKET_SIZE + 1
+
+
+class FakeTarget:
+    """The fake target: a UDP endpoint, a far end and a pacer.
+
+    Parameters
+    ----------
+    config
+        Plant, sensors, excitation and period of the simulated seat.
+    bind
+        Address the target listens on (the host's ``backend.udp.peer``).
+    peer
+        The host (its ``backend.udp.bind``): sensor packets go there, and only its
+        commands are heard.
+    log
+        Event log (see :mod:`drivers.fakes.far_end`).
+    heartbeat_timeout_s
+        Far-end heartbeat.
+    thermal_at_s
+        Raise the amplifier's thermal flag this long after the start (a drill), or None.
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        bind: Address,
+        peer: Address,
+        log: EventLog,
+        heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S,
+        thermal_at_s: float | None = None,
+    ) -> None:
+        self.period_s = config.runtime.period_s
+        self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
+        self.log = log
+        self.bind_address = bind
+        self.peer_address = peer
+        self.peer = peer
+        self.thermal_at_s = thermal_at_s
+        self.rejects: dict[str, int] = {r.value: 0 for r in Reject}
+        self.superseded = 0
+        self.seq = 0
+        self.last_command: CommandPacket | None = None
+        self._last_cmd_seq: int | None = None
+        self._last_cmd_rx_t = -1e9
+        self.max_echo_lag = 0
+        self._socket: socket.socket | None = None
+        self.stop_event = threading.Event()
+        self.pacer = Pacer(self.period_s)
+
+    def open(self) -> Address:
+        """Bind; returns the bound address (useful with port 0)."""
+        self.peer = resolve_ipv4(self.peer_address, "--peer")
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(resolve_ipv4(self.bind_address, "--bind"))
+        sock.setblocking(False)
+        self._socket = sock
+        host, port = sock.getsockname()[:2]
+        return str(host), int(port)
+
+    def close(self) -> None:
+        """Release the socket."""
+        if self._socket is not None:
+            self._socket.close()
+            self._socket = None
+
+    def accept(self, data: bytes, sender: Any, now: float) -> CommandPacket | None:
+        """Validate one datagram; a valid command is returned, anything else is counted."""
+        if sender != self.peer:
+            self.rejects[Reject.SENDER.value] += 1
+            return None
+        result = decode_command(data)
+        if isinstance(result, Reject):
+            self.rejects[result.value] += 1
+            return None
+        # A restarted host starts its counter again: after a heartbeat's silence the
+        # session is over and the next command opens a new one.
+        fresh_session = now - self._last_cmd_rx_t > RESYNC_AFTER_S
+        if not fresh_session and not seq_advances(result.seq, self._last_cmd_seq):
+            self.rejects[Reject.SEQUENCE.value] += 1
+            return None
+        self._last_cmd_seq = result.seq
+        self._last_cmd_rx_t = now
+        return result
+
+    def receive(self, now: float) -> CommandPacket | None:
+        """Drain the socket; the newest valid command reaches the far end."""
+        assert self._socket is not None
+        newest: CommandPacket | None = None
+        while True:
+            try:
+                data, sender = self._socket.recvfrom(_RECV_SIZE)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                continue  # an ICMP error for an earlier send: the host is not up yet
+            packet = self.accept(data, sender, now)
+            if packet is not None:
+                if newest is not None:
+                    self.superseded += 1
+                newest = packet
+        if newest is not None:
+            self.far.command(newest.current_a, newest.amplifier_enabled, now)
+            self.last_command = newest
+            lag = (self.seq - newest.echo_seq) & 0xFFFFFFFF
+            if lag > self.max_echo_lag and lag < 1 << 31:
+                self.max_echo_lag = lag
+        return newest
+
+    def send_sample(self) -> None:
+        """Measure the seat and send the sensor packet of this tick."""
+        assert self._socket is not None
+        acc_seat, acc_base, rel_disp, i_meas = self.far.measure()
+        self.seq = (self.seq + 1) & 0xFFFFFFFF
+        packet = SensorPacket(
+            seq=self.seq,
+            t_ns=time.monotonic_ns(),
+            acc_seat=acc_seat,
+            acc_base=acc_base,
+            rel_disp=rel_disp,
+            i_meas=i_meas,
+            status=self.far.status_bits,
+        )
+        # The host not listening yet (ECONNREFUSED) or gone: the target keeps pacing.
+        with contextlib.suppress(OSError):
+            self._socket.sendto(pack_sensor(packet), self.peer)
+
+    def run(self, duration_s: float | None = None) -> dict[str, Any]:
+        """Pace at 1 kHz until ``duration_s`` has passed or :attr:`stop_event` is set.
+
+        Returns
+        -------
+        dict
+            The summary (also emitted as the log's ``summary`` event).
+        """
+        if self._socket is None:
+            self.open()
+        start = self.pacer.start()
+        self.log.emit(
+            "start",
+            start,
+            period_s=self.period_s,
+            bind=list(self.bind_address),
+            peer=list(self.peer),
+            heartbeat_timeout_s=self.far.heartbeat_timeout_s,
+        )
+        self.send_sample()
+        end = None if duration_s is None else start + duration_s
+        while not self.stop_event.is_set():
+            now = self.pacer.wait()
+            if end is not None and now >= end:
+                break
+            if self.thermal_at_s is not None and now - start >= self.thermal_at_s:
+                self.far.set_thermal(True, now)
+            self.receive(now)
+            self.far.advance(now)
+            self.send_sample()
+        summary = self.far.summary(
+            rejects=dict(self.rejects),
+            superseded=self.superseded,
+            sensor_packets=self.seq,
+            skipped_slots=self.pacer.skipped_slots,
+            max_late_s=self.pacer.max_late_s,
+            max_echo_lag_ticks=self.max_echo_lag,
+            duration_s=time.monotonic() - start,
+        )
+        self.log.emit("summary", time.monotonic(), **summary)
+        self.log.flush()
+        return summary

@@ -1,0 +1,349 @@
+"""The Speedgoat UDP link (DESIGN.md 10, ``udp``): sensor packets in, command packets out.
+
+The daemon binds ``backend.udp.bind`` and hears only ``backend.udp.peer``; every other
+datagram is dropped and counted by reason (:class:`drivers.speedgoat_protocol.Reject`).
+The wire format lives in :mod:`drivers.speedgoat_protocol`, shared with the fake target.
+
+Pacing (``runtime.pacing``):
+
+``input``
+    The target paces the loop. :meth:`UdpSensorPort.read` blocks on the socket for up to
+    ``timeout_s`` until a valid sensor packet arrives, then drains whatever else is
+    already queued without waiting.
+``clock``
+    The host's timer paces the loop. ``read`` never blocks: it drains the socket.
+
+In both modes, when several valid packets are queued, the newest is returned and the
+older ones are dropped and counted as ``rx_superseded``: by the time the controller runs,
+an older sample describes a seat that no longer exists, and answering it would add a tick
+of delay to every later command. A non-zero ``rx_superseded`` on a rig means the host fell
+behind the target; the sequence numbers in the samples show by how much.
+
+A sample is never returned twice, because a packet whose ``seq`` does not advance is
+rejected (``reject_sequence``). After ``resync_after_s`` of silence from the peer the next
+packet is accepted whatever its ``seq``, so a restarted target (whose counter starts
+again from zero) is heard again without restarting the daemon.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import math
+import select
+import socket
+import time
+from typing import Any, Self
+
+import structlog
+
+from drivers.opa549 import OPA549, AmplifierPort
+from drivers.speedgoat_protocol import (
+    FLAG_AMPLIFIER_ENABLE,
+    FLAG_HOST_SAFE,
+    PACKET_SIZE,
+    CommandPacket,
+    Reject,
+    SensorPacket,
+    decode_sensor,
+    pack_command,
+    seq_advances,
+)
+from hal import (
+    Backend,
+    HalConfigurationError,
+    HalConnectionError,
+    Sample,
+    SampleStatus,
+    SensorPort,
+)
+from seatctl.config import I_MAX_HARD_LIMIT_A, Config
+
+_log = structlog.get_logger("drivers.speedgoat")
+
+#: Silence after which either end accepts the other's sequence afresh (the heartbeat).
+RESYNC_AFTER_S = 0.050
+
+# One byte more than a packet: an oversized datagram then arrives truncated to 41 bytes and
+# is refused for its size instead of being silently cut down to a plausible 40.
+_RECV_SIZE = PACKET_SIZE + 1
+
+Address = tuple[str, int]
+
+
+def parse_address(text: str, key: str) -> Address:
+    """``host:port`` -> ``(host, port)``.
+
+    Raises
+    ------
+    HalConfigurationError
+        Naming ``key`` when the text is not ``host:port`` with a port in 0..65535.
+    """
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 0 <= int(port_text) <= 65535:
+        raise HalConfigurationError(f"{key}: expected host:port, got {text!r}")
+    return host, int(port_text)
+
+
+def resolve_ipv4(address: Address, key: str) -> Address:
+    """The numeric IPv4 socket address for ``address`` (what ``recvfrom`` reports)."""
+    try:
+        infos = socket.getaddrinfo(address[0], address[1], socket.AF_INET, socket.SOCK_DGRAM)
+    except OSError as exc:
+        raise HalConfigurationError(f"{key}: cannot resolve {address[0]!r}: {exc}") from exc
+    host, port = infos[0][4][:2]
+    return str(host), int(port)
+
+
+REJECT_KEYS = tuple(f"reject_{r.value}" for r in Reject)
+COUNTER_KEYS = (
+    "rx_ok",
+    "rx_superseded",
+    *REJECT_KEYS,
+    "rx_errors",
+    "read_timeouts",
+    "tx_ok",
+    "tx_errors",
+)
+
+
+class UdpSensorPort(SensorPort):
+    """Sensor packets from the target, validated; the newest valid one per read."""
+
+    def __init__(self, backend: SpeedgoatBackend) -> None:
+        self._backend = backend
+        self.last_seq: int | None = None
+        self._last_rx_t = -math.inf
+
+    def _accept(self, data: bytes, sender: Any) -> SensorPacket | None:
+        counters = self._backend.counts
+        # The sender is checked first: a valid packet from the wrong host is the case that
+        # matters (a second target, a replay tool on the network), and it must never be
+        # parsed as ours.
+        if sender != self._backend.peer:
+            counters["reject_sender"] += 1
+            return None
+        result = decode_sensor(data)
+        if isinstance(result, Reject):
+            counters["reject_" + result.value] += 1
+            return None
+        now = time.monotonic()
+        resync = now - self._last_rx_t > RESYNC_AFTER_S
+        if not resync and not seq_advances(result.seq, self.last_seq):
+            counters["reject_sequence"] += 1
+            return None
+        self.last_seq = result.seq
+        self._last_rx_t = now
+        counters["rx_ok"] += 1
+        return result
+
+    def _drain(self, sock: socket.socket) -> SensorPacket | None:
+        newest: SensorPacket | None = None
+        counters = self._backend.counts
+        while True:
+            try:
+                data, sender = sock.recvfrom(_RECV_SIZE)
+            except (BlockingIOError, InterruptedError):
+                return newest
+            except OSError:
+                # ECONNREFUSED and friends: an ICMP error for an earlier send, reported on
+                # this socket; nothing to read, and the link may well be fine.
+                counters["rx_errors"] += 1
+                continue
+            packet = self._accept(data, sender)
+            if packet is not None:
+                if newest is not None:
+                    counters["rx_superseded"] += 1
+                newest = packet
+
+    def read(self, timeout_s: float) -> Sample | None:
+        """The newest fresh sample, or None (see the module docstring for the pacing)."""
+        sock = self._backend.sock
+        packet = self._drain(sock)
+        if packet is None and self._backend.pacing == "input":
+            deadline = time.monotonic() + timeout_s
+            while packet is None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    break
+                with contextlib.suppress(InterruptedError):
+                    select.select([sock], [], [], remaining)
+                packet = self._drain(sock)
+        if packet is None:
+            self._backend.counts["read_timeouts"] += 1
+            return None
+        self._backend.amplifier_port.report(
+            thermal=bool(packet.status & SampleStatus.AMPLIFIER_THERMAL), measured_a=packet.i_meas
+        )
+        return Sample(
+            seq=packet.seq,
+            t=packet.t_ns * 1e-9,
+            acc_seat=packet.acc_seat,
+            acc_base=packet.acc_base,
+            rel_disp=packet.rel_disp,
+            i_meas=packet.i_meas,
+            status=packet.status,
+        )
+
+
+class UdpCommandLink:
+    """Carries the amplifier setpoint to the target in the command packet.
+
+    ``amp_volts`` is what the target's analog out puts on the OPA549 input; ``current_a``
+    travels alongside for the target's logs and plausibility checks.
+    """
+
+    def __init__(self, backend: SpeedgoatBackend) -> None:
+        self._backend = backend
+        self.seq = 0
+        self.last_packet: CommandPacket | None = None
+
+    def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> None:
+        """Send one command packet (send errors are counted, never raised: UDP has no link
+        to lose, and the target's heartbeat covers a host whose packets stop)."""
+        backend = self._backend
+        sock = backend.socket_or_none
+        if sock is None:
+            raise HalConnectionError("udp backend is not open")
+        self.seq = (self.seq + 1) & 0xFFFFFFFF
+        flags = (FLAG_AMPLIFIER_ENABLE if enabled else 0) | (
+            FLAG_HOST_SAFE if backend.host_safe else 0
+        )
+        echo = backend.sensors.last_seq
+        packet = CommandPacket(
+            seq=self.seq,
+            echo_seq=0 if echo is None else echo,
+            t_ns=time.monotonic_ns(),
+            amp_volts=volts,
+            current_a=current_a,
+            flags=flags,
+            trips=backend.trips & 0xFFFFFFFF,
+        )
+        self.last_packet = packet
+        try:
+            sock.sendto(pack_command(packet), backend.peer)
+        except OSError as exc:
+            backend.counts["tx_errors"] += 1
+            if backend.counts["tx_errors"] == 1 or exc.errno not in (errno.ECONNREFUSED,):
+                _log.warning("udp_send_failed", error=str(exc), peer=backend.peer)
+            return
+        backend.counts["tx_ok"] += 1
+
+
+class SpeedgoatBackend(Backend):
+    """The ``udp`` backend: a Speedgoat (or the fake target) over UDP.
+
+    Parameters
+    ----------
+    bind, peer
+        ``(host, port)`` this daemon listens on, and the only sender it hears (and the
+        address commands go to).
+    pacing
+        ``"input"`` or ``"clock"`` (see the module docstring).
+    amplifier
+        The OPA549 conversion for the command's ``amp_volts``.
+    i_max_a
+        Current clamp repeated in the driver.
+    """
+
+    name = "udp"
+
+    def __init__(
+        self,
+        bind: Address,
+        peer: Address,
+        pacing: str,
+        amplifier: OPA549,
+        i_max_a: float = I_MAX_HARD_LIMIT_A,
+    ) -> None:
+        if pacing not in ("input", "clock"):
+            raise HalConfigurationError(f"pacing: expected input or clock, got {pacing!r}")
+        self.bind_address = bind
+        self.peer_address = peer
+        self.peer: Address = peer
+        self.pacing = pacing
+        self.counts: dict[str, int] = dict.fromkeys(COUNTER_KEYS, 0)
+        self.host_safe = False
+        self.trips = 0
+        self._socket: socket.socket | None = None
+        self._sensors = UdpSensorPort(self)
+        self.link = UdpCommandLink(self)
+        self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
+
+    @classmethod
+    def from_config(cls, config: Any, **options: Any) -> Self:
+        """Build from ``backend.udp.bind``/``peer``, ``runtime.pacing`` (``pacing=``
+        overrides it), ``backend.amplifier`` and ``watchdog.i_max_a``."""
+        if not isinstance(config, Config):
+            raise HalConfigurationError("the udp backend needs a seatctl Config")
+        udp = config.backend.udp
+        return cls(
+            bind=parse_address(udp.bind, "backend.udp.bind"),
+            peer=parse_address(udp.peer, "backend.udp.peer"),
+            pacing=str(options.get("pacing", config.runtime.pacing)),
+            amplifier=OPA549(config.backend.amplifier),
+            i_max_a=config.watchdog.i_max_a,
+        )
+
+    @property
+    def sensors(self) -> UdpSensorPort:
+        return self._sensors
+
+    @property
+    def current(self) -> AmplifierPort:
+        return self.amplifier_port
+
+    @property
+    def sock(self) -> socket.socket:
+        """The open socket (raises :class:`HalConnectionError` when closed)."""
+        if self._socket is None:
+            raise HalConnectionError("udp backend is not open")
+        return self._socket
+
+    @property
+    def socket_or_none(self) -> socket.socket | None:
+        """The socket if open."""
+        return self._socket
+
+    def open(self) -> None:
+        """Bind the local address and resolve the peer."""
+        if self._socket is not None:
+            return
+        self.peer = resolve_ipv4(self.peer_address, "backend.udp.peer")
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind(resolve_ipv4(self.bind_address, "backend.udp.bind"))
+        except OSError as exc:
+            sock.close()
+            raise HalConnectionError(
+                f"backend.udp.bind: cannot bind {self.bind_address[0]}:"
+                f"{self.bind_address[1]}: {exc.strerror}"
+            ) from exc
+        sock.setblocking(False)
+        self._socket = sock
+        _log.info("udp_open", bind=sock.getsockname(), peer=self.peer, pacing=self.pacing)
+
+    def close(self) -> None:
+        """Command 0 A with the amplifier disabled, then close the socket."""
+        self.amplifier_port.safe()
+        if self._socket is not None:
+            self._socket.close()
+            self._socket = None
+            _log.info("udp_closed", **self.counters())
+
+    def counters(self) -> dict[str, int]:
+        """``rx_ok``, ``rx_superseded``, ``reject_<reason>`` for size, magic, version,
+        type, crc, sequence and sender, ``rx_errors``, ``read_timeouts``, ``tx_ok``,
+        ``tx_errors``."""
+        return dict(self.counts)
+
+    def report_host_state(self, safe: bool, trips: int) -> None:
+        """Kept for the next command packet's ``flags`` bit 1 and ``trips`` field."""
+        self.host_safe = safe
+        self.trips = trips
+
+    @property
+    def local_address(self) -> Address:
+        """The bound address (useful with port 0)."""
+        host, port = self.sock.getsockname()[:2]
+        return str(host), int(port)

@@ -1,0 +1,108 @@
+"""``seatctl fake-target``: a Speedgoat-style target on UDP running the simulated seat.
+
+For commissioning without hardware and for tests (DESIGN.md 10, fakes): run it, then
+``seatctl run --backend udp`` against it. What it applied is written as JSON lines (to
+``--status-file`` or stdout): each change of applied current with its monotonic
+timestamp, heartbeat timeouts, and a final ``summary``. SIGTERM and SIGINT end it with the
+summary written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+from typing import IO, Any
+
+from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
+from drivers.fakes.target import FakeTarget
+from drivers.speedgoat import parse_address
+from hal import HalError
+from seatctl.commands.common import add_config_options, config_from_args
+from seatctl.errors import InputFileError, SeatctlError, UsageError
+
+
+def register(sub: Any) -> None:
+    """Add the ``fake-target`` subcommand to the CLI's subparsers."""
+    parser = sub.add_parser(
+        "fake-target",
+        help="run a fake Speedgoat target (simulated seat behind the UDP protocol)",
+        description="Pace at 1 kHz sending sensor packets of the simulated seat to the host "
+        "and applying the newest valid command packet; 0 A after 50 ms without a command.",
+    )
+    parser.add_argument(
+        "--bind",
+        metavar="HOST:PORT",
+        default=None,
+        help="address to listen on (default: backend.udp.peer)",
+    )
+    parser.add_argument(
+        "--peer",
+        metavar="HOST:PORT",
+        default=None,
+        help="the host daemon (default: backend.udp.bind)",
+    )
+    parser.add_argument(
+        "--duration",
+        metavar="S",
+        type=float,
+        default=None,
+        help="stop after S seconds (default: until SIGTERM/SIGINT)",
+    )
+    parser.add_argument(
+        "--status-file",
+        metavar="FILE",
+        default=None,
+        help="write the JSON-lines log here (default: stdout)",
+    )
+    parser.add_argument(
+        "--thermal-at",
+        metavar="S",
+        type=float,
+        default=None,
+        help="raise the amplifier thermal flag S seconds in (a drill)",
+    )
+    add_config_options(parser, json_flag=False)
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the fake target the arguments describe until its duration ends or a signal."""
+    config = config_from_args(args)
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration must be positive, got {args.duration}")
+    try:
+        bind = parse_address(args.bind or config.backend.udp.peer, "--bind")
+        peer = parse_address(args.peer or config.backend.udp.bind, "--peer")
+    except HalError as exc:
+        raise UsageError(str(exc)) from exc
+    stream: IO[str]
+    if args.status_file:
+        path = Path(args.status_file)
+        if not path.parent.is_dir():
+            raise InputFileError(str(path), f"folder '{path.parent}' does not exist")
+        stream = path.open("w", encoding="utf-8")
+    else:
+        stream = sys.stdout
+    log = EventLog(stream, keep=False)
+    target = FakeTarget(config, bind, peer, log, HEARTBEAT_TIMEOUT_S, args.thermal_at)
+
+    def _stop(signum: int, frame: FrameType | None) -> None:
+        target.stop_event.set()
+
+    previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        try:
+            target.open()
+        except (OSError, HalError) as exc:
+            raise SeatctlError(f"fake-target cannot bind {bind[0]}:{bind[1]}: {exc}") from exc
+        target.run(args.duration)
+    finally:
+        target.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if stream is not sys.stdout:
+            stream.close()
+    return 0
