@@ -25,6 +25,14 @@ from seatctl.runtime.recorder import Recorder, config_attrs, read_recording
 CHANNELS = ("t", "acc_seat", "i_cmd")
 
 
+def _slowed(write: Any, delay_s: float) -> Any:
+    def slow(block: Any) -> None:
+        time.sleep(delay_s)
+        write(block)
+
+    return slow
+
+
 def _rows(n: int) -> np.ndarray:
     k = np.arange(n, dtype=np.float64)
     return np.column_stack([k * 1e-3, np.sin(k), k % 7])
@@ -108,7 +116,7 @@ def test_a_writer_that_falls_behind_costs_blocks_not_loop_time(
 ) -> None:
     rec = Recorder(tmp_path / "slow.h5", CHANNELS, {"period_s": 0.001}, block_ticks=10, buffers=2)
     original = rec._write
-    monkeypatch.setattr(rec, "_write", lambda block: (time.sleep(0.2), original(block)))
+    monkeypatch.setattr(rec, "_write", _slowed(original, 0.2))
     row = np.ones(len(CHANNELS))
     start = time.perf_counter()
     for _ in range(205):  # 20.5 blocks into a pool of 2 while each write takes 0.2 s
@@ -234,7 +242,7 @@ def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(
         drop_when_behind=False,
     )
     original = rec._write
-    monkeypatch.setattr(rec, "_write", lambda block: (time.sleep(0.01), original(block)))
+    monkeypatch.setattr(rec, "_write", _slowed(original, 0.01))
     for k in range(100):
         rec.append(np.array([float(k)]))
     stats = rec.close()
