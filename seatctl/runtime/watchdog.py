@@ -60,6 +60,10 @@ def new_watchdog_state() -> NDArray[np.float64]:
 @kernel
 def clamp_current(command_a: float, i_max_a: float) -> float:
     """Finite and in [0, min(i_max_a, 2.0)]; NaN and inf give 0 A."""
+    if not i_max_a > 0.0:
+        # A zero, negative, -inf or NaN limit allows no current: without this a negative
+        # limit came back as the output itself (-1 A, or -inf).
+        return 0.0
     limit = i_max_a if i_max_a < I_MAX_HARD_LIMIT_A else I_MAX_HARD_LIMIT_A
     if not math.isfinite(command_a) or not command_a > 0.0:
         return 0.0
