@@ -72,11 +72,15 @@ class AmplifierLink(Protocol):
     """What carries the amplifier's input voltage and E/S line to the rig.
 
     Implemented by each transport (UDP command packet, CAN setpoint frame, serial frame).
-    ``send_setpoint`` may raise :class:`hal.HalError` when the link is gone.
+    Links count and log their own failures; the port decides what a failure means.
     """
 
-    def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> None:
-        """Put ``volts`` on the amplifier input (``current_a`` for links that carry amps)."""
+    def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> bool:
+        """Put ``volts`` on the amplifier input (``current_a`` for links that carry amps).
+
+        Returns False when this setpoint did not leave (a send timeout, a bus error): the
+        port then holds the safe state. Raises :class:`hal.HalError` when the link is gone.
+        """
         ...
 
 
@@ -102,14 +106,17 @@ class AmplifierPort(CurrentPort):
         self.enabled = False
         self.thermal_fault = False
         self.link_fault = False
+        self.board_fault = False
         self.measured_a = math.nan
         self.last_written_a = 0.0
         self.writes = 0
 
     @property
     def output_allowed(self) -> bool:
-        """E/S is high: enabled by the host and no thermal or link fault."""
-        return self.enabled and not self.thermal_fault and not self.link_fault
+        """E/S is high: enabled by the host and no thermal, board or link fault."""
+        return (
+            self.enabled and not self.thermal_fault and not self.link_fault and not self.board_fault
+        )
 
     def write(self, current_a: float) -> None:
         """Command ``current_a`` [A]; 0 A while disabled or in thermal shutdown.
@@ -128,10 +135,14 @@ class AmplifierPort(CurrentPort):
         self.last_written_a = amps
         self.writes += 1
         try:
-            self.link.send_setpoint(amps, self.amplifier.input_volts(amps), allowed)
+            delivered = self.link.send_setpoint(amps, self.amplifier.input_volts(amps), allowed)
         except HalError:
-            self.mark_link_fault("send failed")
+            self.mark_link_fault("link lost")
             raise
+        if not delivered:
+            # Not an exception: a dropped frame is survivable, and the host's watchdog trips
+            # on status().fault within one tick, which is the safe state the rig needs.
+            self.mark_link_fault("setpoint not delivered")
 
     def enable(self) -> None:
         """Raise E/S (takes effect with the next write; a link fault is cleared here)."""
@@ -152,16 +163,23 @@ class AmplifierPort(CurrentPort):
         return AmplifierStatus(
             enabled=self.output_allowed,
             thermal_fault=self.thermal_fault,
-            fault=self.link_fault,
+            fault=self.link_fault or self.board_fault,
             measured_a=self.measured_a,
         )
 
-    def report(self, thermal: bool, measured_a: float = math.nan) -> None:
+    def report(self, thermal: bool, measured_a: float = math.nan, fault: bool = False) -> None:
         """Feed back what the far end read from the amplifier (called by the transport).
 
         A rising thermal flag is logged as an error; the next write then sends 0 A with
-        E/S low. Not per-tick logging: only the edges are logged.
+        E/S low. ``fault`` is any other fault the board reports (overcurrent, supply) and
+        gates the output the same way. Not per-tick logging: only the edges are logged.
         """
+        if fault != self.board_fault:
+            if fault:
+                _log.error("amplifier_board_fault")
+            else:
+                _log.warning("amplifier_board_fault_cleared")
+            self.board_fault = fault
         if thermal != self.thermal_fault:
             if thermal:
                 _log.error("amplifier_thermal_shutdown", measured_a=measured_a)

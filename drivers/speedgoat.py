@@ -198,9 +198,13 @@ class UdpCommandLink:
         self.seq = 0
         self.last_packet: CommandPacket | None = None
 
-    def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> None:
-        """Send one command packet (send errors are counted, never raised: UDP has no link
-        to lose, and the target's heartbeat covers a host whose packets stop)."""
+    def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> bool:
+        """Send one command packet.
+
+        Send errors are counted and the setpoint still counts as delivered: UDP has no link
+        to lose, the usual error is ECONNREFUSED from a target that is not up yet, and the
+        target's heartbeat covers a host whose packets stop arriving.
+        """
         backend = self._backend
         sock = backend.socket_or_none
         if sock is None:
@@ -226,8 +230,9 @@ class UdpCommandLink:
             backend.counts["tx_errors"] += 1
             if backend.counts["tx_errors"] == 1 or exc.errno not in (errno.ECONNREFUSED,):
                 _log.warning("udp_send_failed", error=str(exc), peer=backend.peer)
-            return
+            return True
         backend.counts["tx_ok"] += 1
+        return True
 
 
 class SpeedgoatBackend(Backend):

@@ -151,6 +151,9 @@ class ControllerConfig:
 
     name: str = fld("abcc", choices=CONTROLLERS)
     passive_current_a: float = fld(0.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A)
+    i_min_a: float = fld(
+        0.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="bias current of the backstepping laws"
+    )
     k1: float = fld(10.0, lo=0.0, lo_open=True)
     k2: float = fld(10.0, lo=0.0, lo_open=True)
     r: float = fld(0.001, lo=0.0, doc="adaptation gain")
@@ -267,6 +270,11 @@ class CanConfig:
     channel: str = fld("seatctl0")
     bitrate: int = fld(1000000, lo=10000, hi=8000000)
     dbc: str = fld("", doc="DBC file; empty = the packaged configs/seatctl.dbc")
+    host: str = fld("127.0.0.1", doc="socketcand server host (interface socketcand only)")
+    port: int = fld(29536, lo=1, hi=65535, doc="socketcand server port (socketcand only)")
+    send_timeout_s: float = fld(
+        0.001, lo=0.0, hi=0.1, doc="setpoint send timeout; a late frame faults the link"
+    )
 
 
 @section

@@ -1,7 +1,8 @@
 """A Speedgoat-style target behind the UDP protocol, running the simulated seat.
 
 Each tick (1 kHz on absolute deadlines): drain the socket and keep the newest valid
-command packet, advance the seat one tick with the current it asks for (or 0 A: heartbeat
+command packet, advance the seat one tick with the current its ``amp_volts`` make through
+the OPA549 stage (or 0 A: heartbeat
 timeout, amplifier disabled, thermal shutdown), then send the sensor packet of the new
 tick to the host. A host that answers each sensor packet before the next tick therefore
 drives the seat exactly as the virtual-clock simulation does: the command answering
@@ -22,6 +23,7 @@ from typing import Any
 
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
 from drivers.fakes.pacer import Pacer
+from drivers.opa549 import OPA549
 from drivers.speedgoat import RESYNC_AFTER_S, Address, resolve_ipv4
 from drivers.speedgoat_protocol import (
     PACKET_SIZE,
@@ -68,6 +70,7 @@ class FakeTarget:
     ) -> None:
         self.period_s = config.runtime.period_s
         self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
+        self.amplifier = OPA549(config.backend.amplifier)
         self.log = log
         self.bind_address = bind
         self.peer_address = peer
@@ -136,7 +139,10 @@ class FakeTarget:
                     self.superseded += 1
                 newest = packet
         if newest is not None:
-            self.far.command(newest.current_a, newest.amplifier_enabled, now)
+            # The analog out drives the OPA549 input: what flows is what the volts make,
+            # through the same stage model the host used to compute them.
+            amps = self.amplifier.output_current(newest.amp_volts)
+            self.far.command(amps, newest.amplifier_enabled, now)
             self.last_command = newest
             lag = (self.seq - newest.echo_seq) & 0xFFFFFFFF
             if lag > self.max_echo_lag and lag < 1 << 31:

@@ -1,0 +1,29 @@
+# seatctl with the amplifier board on CAN (DESIGN.md 10, `can`).
+# Messages: configs/seatctl.dbc (setpoint 0x100 host->board, status 0x101 and sensors 0x102
+# board->host, all every 1 ms: about 41 % of a 1 Mbit/s bus).
+# Keys not set here take the schema defaults (the paper's seat, ABC-C, watchdog limits).
+#
+# Commission first without the board: the fake board runs the simulated seat on a
+# python-can virtual channel (see the drivers README section), or serve it to this
+# process over socketcand:  --set backend.can.interface=socketcand --set backend.can.port=29536
+
+backend:
+  name: can
+  can:
+    interface: socketcan       # python-can interface: socketcan on the rig, virtual in tests
+    channel: can0              # `ip link set can0 up type can bitrate 1000000` first
+    bitrate: 1000000           # 1 Mbit/s: the three 1 kHz frames need ~405 kbit/s
+    dbc: ""                    # empty = the packaged configs/seatctl.dbc
+    send_timeout_s: 0.001      # a setpoint that cannot leave within a tick faults the link
+  amplifier:                   # OPA549 stage behind the board's DAC (AmpVolts)
+    transconductance_a_v: 0.5
+    offset_v: 0.0
+    v_max: 10.0                # must stay within the DBC's AmpVolts range (+/- 10 V)
+
+runtime:
+  pacing: input                # the board's sensor frames pace the loop
+  input_timeout_s: 0.001
+
+watchdog:
+  i_max_a: 2.0
+  stale_ticks: 5
