@@ -1,0 +1,212 @@
+"""Fault drills on the whole daemon: stale sensors, overruns, thermal shutdown (DESIGN.md 8).
+
+Each drill runs :func:`run_daemon` on the sim backend with the virtual clock, injects the
+fault from ``tick_hook`` (which runs after a tick's write), and reads what the daemon
+wrote to the amplifier port. The passive controller at a constant 1 A makes "armed" and
+"latched" visible as 1 A and 0 A.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import pytest
+
+from drivers.sim import SimBackend
+from seatctl.config import Config, load_config
+from seatctl.runtime.clock import VirtualClock
+from seatctl.runtime.loop import RunResult, run_daemon
+
+PASSIVE_A = 1.0
+FAULT_AT = 300  # tick (1-based, as tick_hook counts) after which the fault starts
+
+
+def _config(*extra: str) -> Config:
+    return load_config(
+        None,
+        [
+            "controller.name=passive",
+            f"controller.passive_current_a={PASSIVE_A}",
+            "excitation.name=harmonic",
+            "runtime.clock=virtual",
+            *extra,
+        ],
+    )
+
+
+class CapturedWrites:
+    """Wraps the sim amplifier's ``write`` to keep every current the daemon wrote."""
+
+    def __init__(self, backend: SimBackend) -> None:
+        self.values: list[float] = []
+        port = backend.current
+        original = port.write
+
+        def write(current_a: float) -> None:
+            self.values.append(current_a)
+            original(current_a)
+
+        port.write = write  # type: ignore[method-assign]
+        self.activation_writes = 0
+
+    def mark_activated(self) -> None:
+        """Forget the activation window's 0 A writes; loop writes follow."""
+        self.activation_writes = len(self.values)
+
+    @property
+    def loop(self) -> list[float]:
+        """Writes of the loop, index k = tick k + 1 as ``tick_hook`` numbers ticks."""
+        return self.values[self.activation_writes :]
+
+
+def _drill(
+    config: Config,
+    ticks: int,
+    hook: Callable[[SimBackend, int], None],
+    clock: VirtualClock | None = None,
+) -> tuple[RunResult, list[float]]:
+    backend = SimBackend.from_config(config)
+    writes = CapturedWrites(backend)
+    backend.current.enable = _after(backend.current.enable, writes.mark_activated)  # type: ignore[method-assign]
+
+    def tick_hook(tick: int) -> None:
+        hook(backend, tick)
+
+    result = run_daemon(
+        config,
+        duration_s=ticks * config.runtime.period_s,
+        backend=backend,
+        clock=clock,
+        tick_hook=tick_hook,
+        handle_signals=False,
+    )
+    return result, writes.loop
+
+
+def _after(first: Callable[[], None], then: Callable[[], None]) -> Callable[[], None]:
+    def call() -> None:
+        first()
+        then()
+
+    return call
+
+
+def test_loop_writes_passive_current_without_faults() -> None:
+    result, loop = _drill(_config(), 200, lambda backend, tick: None)
+    assert len(loop) == 200
+    assert loop == [PASSIVE_A] * 200
+    assert sum(result.watchdog_trips.values()) == 0
+
+
+def test_stale_sensors_force_zero_current_within_five_ticks_and_rearm_after_twenty() -> None:
+    resume_at = FAULT_AT + 50
+
+    def hook(backend: SimBackend, tick: int) -> None:
+        if tick == FAULT_AT:
+            backend.stop_sensors()
+        elif tick == resume_at:
+            backend.resume_sensors()
+
+    result, loop = _drill(_config(), resume_at + 100, hook)
+    # loop[k] is tick k + 1; ticks FAULT_AT + 1 ... have no fresh sample.
+    stale = loop[FAULT_AT:resume_at]
+    assert stale[:4] == [PASSIVE_A] * 4, "last command held while only late"
+    assert stale[4:] == [0.0] * (len(stale) - 4), "0 A by the fifth stale tick"
+    fresh = loop[resume_at:]
+    assert fresh[:19] == [0.0] * 19, "still latched for 19 fresh ticks"
+    assert fresh[19:] == [PASSIVE_A] * (len(fresh) - 19), "re-armed on the 20th fresh tick"
+    assert result.watchdog_trips["stale"] == 1
+    assert result.amplifier_enabled_at_exit is False
+
+
+def test_stale_stretch_restarts_the_rearm_count() -> None:
+    # Fresh for 10 ticks, stale again, then fresh: the clean count starts from zero.
+    def hook(backend: SimBackend, tick: int) -> None:
+        if tick in (FAULT_AT, FAULT_AT + 20):
+            backend.stop_sensors()
+        elif tick in (FAULT_AT + 10, FAULT_AT + 30):
+            backend.resume_sensors()
+
+    result, loop = _drill(_config(), FAULT_AT + 100, hook)
+    after = loop[FAULT_AT + 30 :]
+    assert after[:19] == [0.0] * 19
+    assert after[19] == PASSIVE_A
+    assert loop[FAULT_AT + 10 : FAULT_AT + 30] == [0.0] * 20
+    assert result.watchdog_trips["stale"] == 2
+
+
+class OvershootingClock(VirtualClock):
+    """A virtual clock whose sleeps wake ``overshoot_ns`` late while ``late`` is set."""
+
+    def __init__(self, overshoot_ns: int) -> None:
+        super().__init__()
+        self.overshoot_ns = overshoot_ns
+        self.late = False
+
+    def sleep_until_ns(self, deadline_ns: int) -> None:
+        super().sleep_until_ns(deadline_ns)
+        if self.late:
+            self.advance(self.overshoot_ns)
+
+
+@pytest.mark.parametrize("limit", [10, 3])
+def test_consecutive_overruns_reach_safe_state(limit: int) -> None:
+    config = _config(f"watchdog.overrun_limit={limit}")
+    period_ns = round(config.runtime.period_s * 1e9)
+    clock = OvershootingClock(overshoot_ns=period_ns * 3 // 2)
+    recover_at = FAULT_AT + 40
+
+    def hook(backend: SimBackend, tick: int) -> None:
+        if tick == FAULT_AT:
+            clock.late = True
+        elif tick == recover_at:
+            clock.late = False
+
+    result, loop = _drill(config, recover_at + 60, hook, clock=clock)
+    late = loop[FAULT_AT:recover_at]
+    assert late[: limit - 1] == [PASSIVE_A] * (limit - 1), "a few overruns are tolerated"
+    assert late[limit - 1 :] == [0.0] * (len(late) - limit + 1), "the K-th one trips"
+    on_time = loop[recover_at:]
+    assert on_time[:19] == [0.0] * 19
+    assert on_time[19:] == [PASSIVE_A] * (len(on_time) - 19)
+    assert result.watchdog_trips["overrun"] == 1
+    assert result.timing["overruns"] >= len(late)
+
+
+def test_thermal_flag_gives_zero_amps_on_the_next_tick() -> None:
+    clear_at = FAULT_AT + 30
+
+    def hook(backend: SimBackend, tick: int) -> None:
+        if tick == FAULT_AT:
+            backend.set_thermal_fault(True)
+        elif tick == clear_at:
+            backend.set_thermal_fault(False)
+
+    result, loop = _drill(_config(), clear_at + 60, hook)
+    assert loop[FAULT_AT - 1] == PASSIVE_A
+    assert loop[FAULT_AT:clear_at] == [0.0] * (clear_at - FAULT_AT), "0 A from the next tick"
+    healthy = loop[clear_at:]
+    assert healthy[:19] == [0.0] * 19
+    assert healthy[19:] == [PASSIVE_A] * (len(healthy) - 19)
+    assert result.watchdog_trips["amplifier"] == 1
+
+
+def test_each_fault_is_counted_by_reason() -> None:
+    def hook(backend: SimBackend, tick: int) -> None:
+        if tick in (100, 300):
+            backend.stop_sensors()
+        elif tick in (120, 320):
+            backend.resume_sensors()
+        elif tick == 500:
+            backend.set_thermal_fault(True)
+        elif tick == 510:
+            backend.set_thermal_fault(False)
+
+    result, _ = _drill(_config(), 700, hook)
+    assert result.watchdog_trips == {
+        "nonfinite": 0,
+        "stale": 2,
+        "out_of_range": 0,
+        "overrun": 0,
+        "amplifier": 1,
+    }
