@@ -1,0 +1,24 @@
+# seatctl with the USB-serial DAC board (DESIGN.md 10, `serial`; frames in
+# drivers/serial_protocol.py). 921 600 Bd 8N1: the 24-byte sensor frame at 1 kHz loads the
+# board->host direction to 26 %, the 12-byte setpoint the other to 13 %.
+# Keys not set here take the schema defaults (the paper's seat, ABC-C, watchdog limits).
+# On FTDI adapters set the latency timer to 1 ms first:
+#   echo 1 > /sys/bus/usb-serial/devices/ttyUSB0/latency_timer
+
+backend:
+  name: serial
+  serial:
+    port: /dev/ttyUSB0         # a udev symlink (/dev/seat-dac) is steadier across replugs
+    baudrate: 921600
+  amplifier:                   # OPA549 stage behind the board's DAC (dac_mv)
+    transconductance_a_v: 0.5
+    offset_v: 0.0
+    v_max: 10.0
+
+runtime:
+  pacing: input                # the board's sensor frames pace the loop
+  input_timeout_s: 0.001
+
+watchdog:
+  i_max_a: 2.0
+  stale_ticks: 5

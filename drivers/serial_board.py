@@ -1,0 +1,303 @@
+"""The USB-serial DAC board (DESIGN.md 10, ``serial``), through pyserial.
+
+The host writes a ``SETPOINT`` frame on every write (the board's heartbeat: 0 A after
+50 ms without one) carrying the OPA549 input voltage in mV and the E/S line; the board
+sends a ``SENSORS`` frame every tick (:mod:`drivers.serial_protocol`, which also shows
+the baud-rate arithmetic).
+
+Faults: a port that disappears (USB unplugged, the far end of a pty closed) raises
+:class:`hal.HalConnectionError` from ``read`` and ``write`` after the amplifier port has
+marked itself faulted; ``safe()`` and ``close()`` never raise. A write that cannot leave
+within ``_WRITE_TIMEOUT_S`` (a board that stopped reading) faults the link without
+raising. Corrupted bytes are skipped by the decoder and counted (``reject_crc``,
+``reject_type``, ``rx_garbage_bytes``); a ``seq`` that does not advance is
+``reject_sequence``. Pacing and the newest-wins rule are as on the UDP link.
+
+USB-serial adapters buffer received bytes for their latency timer (16 ms by default on
+FTDI parts) before the host sees them; on a rig set it to 1 ms
+(``/sys/bus/usb-serial/devices/ttyUSB0/latency_timer``) or the loop is paced by the
+adapter instead of the board.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import select
+import time
+from typing import Any, Self
+
+import serial
+import structlog
+
+from drivers.can_protocol import seq16_step
+from drivers.opa549 import OPA549, AmplifierPort
+from drivers.serial_protocol import (
+    FLAG_ENABLE,
+    FLAG_HOST_SAFE,
+    TYPE_SENSORS,
+    FrameDecoder,
+    SensorsFrame,
+    SetpointFrame,
+    pack_setpoint,
+)
+from hal import (
+    Backend,
+    HalConfigurationError,
+    HalConnectionError,
+    Sample,
+    SampleStatus,
+    SensorPort,
+)
+from seatctl.config import I_MAX_HARD_LIMIT_A, Config
+
+_log = structlog.get_logger("drivers.serial_board")
+
+RESYNC_AFTER_S = 0.050
+_WRITE_TIMEOUT_S = 0.002
+_READ_CHUNK = 4096
+
+COUNTER_KEYS = (
+    "rx_ok",
+    "rx_superseded",
+    "reject_crc",
+    "reject_type",
+    "reject_sequence",
+    "rx_garbage_bytes",
+    "read_timeouts",
+    "tx_ok",
+    "tx_timeouts",
+)
+
+
+class SerialSensorPort(SensorPort):
+    """Sensor frames from the board."""
+
+    def __init__(self, backend: SerialBackend) -> None:
+        self._backend = backend
+        self.decoder = FrameDecoder(TYPE_SENSORS)
+        self.seq = -1
+        self._last_seq16: int | None = None
+        self._last_rx_t = -math.inf
+
+    def _accept(self, frame: SensorsFrame) -> bool:
+        now = time.monotonic()
+        if self._last_seq16 is None or now - self._last_rx_t > RESYNC_AFTER_S:
+            step = 1
+        else:
+            step = seq16_step(frame.seq, self._last_seq16)
+            if step <= 0:
+                self._backend.counts["reject_sequence"] += 1
+                return False
+        self._last_seq16 = frame.seq
+        self._last_rx_t = now
+        self.seq += step
+        self._backend.counts["rx_ok"] += 1
+        return True
+
+    def _drain(self, port: serial.Serial) -> SensorsFrame | None:
+        newest: SensorsFrame | None = None
+        while True:
+            try:
+                data = port.read(_READ_CHUNK)
+            except (serial.SerialException, OSError) as exc:
+                self._backend.lost(exc)
+                raise HalConnectionError(f"serial port lost: {exc}") from exc
+            if not data:
+                return newest
+            for frame in self.decoder.feed(data):
+                if isinstance(frame, SensorsFrame) and self._accept(frame):
+                    if newest is not None:
+                        self._backend.counts["rx_superseded"] += 1
+                    newest = frame
+            if len(data) < _READ_CHUNK:
+                return newest
+
+    def read(self, timeout_s: float) -> Sample | None:
+        """The newest fresh sample, or None within ``timeout_s``.
+
+        Raises
+        ------
+        HalConnectionError
+            When the port has gone away.
+        """
+        backend = self._backend
+        port = backend.port
+        frame = self._drain(port)
+        if frame is None and backend.pacing == "input":
+            deadline = time.monotonic() + timeout_s
+            while frame is None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    break
+                with contextlib.suppress(InterruptedError):
+                    select.select([port.fileno()], [], [], remaining)
+                frame = self._drain(port)
+        rejects = self.decoder.rejects
+        counts = backend.counts
+        counts["reject_crc"] = rejects["crc"]
+        counts["reject_type"] = rejects["type"]
+        counts["rx_garbage_bytes"] = rejects["garbage"]
+        if frame is None:
+            counts["read_timeouts"] += 1
+            return None
+        backend.amplifier_port.report(
+            thermal=bool(frame.status & SampleStatus.AMPLIFIER_THERMAL),
+            measured_a=frame.i_meas,
+            fault=bool(frame.status & SampleStatus.AMPLIFIER_FAULT),
+        )
+        return Sample(
+            seq=self.seq,
+            t=time.monotonic(),
+            acc_seat=frame.acc_seat,
+            acc_base=frame.acc_base,
+            rel_disp=frame.rel_disp,
+            i_meas=frame.i_meas,
+            status=frame.status,
+        )
+
+
+class SerialSetpointLink:
+    """Writes ``SETPOINT`` frames."""
+
+    def __init__(self, backend: SerialBackend) -> None:
+        self._backend = backend
+        self.seq = 0
+        self.last_frame: SetpointFrame | None = None
+
+    def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> bool:
+        """Write one frame; raises :class:`HalConnectionError` when the port is gone."""
+        backend = self._backend
+        port = backend.port_or_none
+        if port is None:
+            raise HalConnectionError("serial backend is not open")
+        self.seq = (self.seq + 1) & 0xFFFF
+        flags = (FLAG_ENABLE if enabled else 0) | (FLAG_HOST_SAFE if backend.host_safe else 0)
+        frame = SetpointFrame(
+            seq=self.seq,
+            current_ma=min(max(round(current_a * 1000.0), 0), 0xFFFF),
+            dac_mv=min(max(round(volts * 1000.0), -32768), 32767),
+            flags=flags,
+        )
+        try:
+            port.write(pack_setpoint(frame))
+        except serial.SerialTimeoutException:
+            backend.counts["tx_timeouts"] += 1
+            return False
+        except (serial.SerialException, OSError) as exc:
+            backend.lost(exc)
+            raise HalConnectionError(f"serial port lost: {exc}") from exc
+        self.last_frame = frame
+        backend.counts["tx_ok"] += 1
+        return True
+
+
+class SerialBackend(Backend):
+    """The ``serial`` backend: the DAC board on a USB-serial port.
+
+    Parameters
+    ----------
+    port_name
+        Device path (``/dev/ttyUSB0``, a pty slave in tests).
+    baudrate
+        Line rate (see :mod:`drivers.serial_protocol` for why 921 600).
+    pacing
+        ``"input"`` or ``"clock"``.
+    amplifier
+        OPA549 conversion for the frame's ``dac_mv``.
+    i_max_a
+        Current clamp repeated in the driver.
+    """
+
+    name = "serial"
+
+    def __init__(self, port_name: str, baudrate: int, pacing: str, amplifier: OPA549,
+                 i_max_a: float = I_MAX_HARD_LIMIT_A) -> None:  # fmt: skip
+        if pacing not in ("input", "clock"):
+            raise HalConfigurationError(f"pacing: expected input or clock, got {pacing!r}")
+        self.port_name = port_name
+        self.baudrate = baudrate
+        self.pacing = pacing
+        self.counts: dict[str, int] = dict.fromkeys(COUNTER_KEYS, 0)
+        self.host_safe = False
+        self.trips = 0
+        self._port: serial.Serial | None = None
+        self._sensors = SerialSensorPort(self)
+        self.link = SerialSetpointLink(self)
+        self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
+
+    @classmethod
+    def from_config(cls, config: Any, **options: Any) -> Self:
+        """Build from ``backend.serial``, ``runtime.pacing`` (``pacing=`` overrides it),
+        ``backend.amplifier`` and ``watchdog.i_max_a``."""
+        if not isinstance(config, Config):
+            raise HalConfigurationError("the serial backend needs a seatctl Config")
+        return cls(
+            config.backend.serial.port,
+            config.backend.serial.baudrate,
+            pacing=str(options.get("pacing", config.runtime.pacing)),
+            amplifier=OPA549(config.backend.amplifier),
+            i_max_a=config.watchdog.i_max_a,
+        )
+
+    @property
+    def sensors(self) -> SerialSensorPort:
+        return self._sensors
+
+    @property
+    def current(self) -> AmplifierPort:
+        return self.amplifier_port
+
+    @property
+    def port(self) -> serial.Serial:
+        """The open port (raises :class:`HalConnectionError` when closed or lost)."""
+        if self._port is None:
+            raise HalConnectionError("serial backend is not open")
+        return self._port
+
+    @property
+    def port_or_none(self) -> serial.Serial | None:
+        """The port if open."""
+        return self._port
+
+    def open(self) -> None:
+        """Open the port raw, non-blocking reads, a short write timeout."""
+        if self._port is not None:
+            return
+        try:
+            self._port = serial.Serial(
+                self.port_name, self.baudrate, timeout=0, write_timeout=_WRITE_TIMEOUT_S
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise HalConnectionError(
+                f"backend.serial.port: cannot open {self.port_name}: {exc}"
+            ) from exc
+        _log.info("serial_open", port=self.port_name, baudrate=self.baudrate, pacing=self.pacing)
+
+    def lost(self, exc: BaseException) -> None:
+        """The port went away: fault the amplifier port and let go of the device."""
+        self.amplifier_port.mark_link_fault(f"serial port lost: {exc}")
+        port, self._port = self._port, None
+        if port is not None:
+            with contextlib.suppress(Exception):
+                port.close()
+
+    def close(self) -> None:
+        """0 A with E/S low (if the port is still there), then close it; never raises."""
+        self.amplifier_port.safe()
+        port, self._port = self._port, None
+        if port is not None:
+            # No flush(): tcdrain on a port whose far end stopped reading can block forever,
+            # and the safe frame is already in the kernel's buffer.
+            with contextlib.suppress(Exception):
+                port.close()
+            _log.info("serial_closed", **self.counters())
+
+    def counters(self) -> dict[str, int]:
+        """Receive, reject and send counters (module docstring)."""
+        return dict(self.counts)
+
+    def report_host_state(self, safe: bool, trips: int) -> None:
+        """``safe`` goes out as the setpoint's host-safe flag."""
+        self.host_safe = safe
+        self.trips = trips
