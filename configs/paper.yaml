@@ -52,13 +52,19 @@ estimator:
 controller:
   name: abcc               # passive, skyhook, abc, abcc, abcc-paper
   passive_current_a: 0.0
-  k1: 10.0
-  k2: 10.0
+  # Gains measured to work on this plant with the estimator and the 40 ms + 10 ms
+  # actuator in the loop (README, "Controllers"); the paper's values are in comments.
+  i_min_a: 0.2             # bias current of abc / abcc (paper: none)
+  k1: 30.0                 # paper: 10
+  k2: 30.0                 # paper: 10
   r: 0.001
   mass_min_kg: 50.0
   mass_max_kg: 110.0
   mass_init_kg: 80.0
-  tau_c_s: 0.040
+  tau_c_s: 0.060           # prediction window of abcc / integral window of abcc-paper (paper: 0.040)
+  backoff_start_hz: 3.5    # abcc backs its current off above this relative-motion frequency
+  backoff_end_hz: 5.0      # ... down to 0 A here
+  backoff_window_s: 1.0
   l1: 0.05
   l2: 0.03
   n1: 0.005
@@ -67,7 +73,7 @@ controller:
   d2: 200.0
   c1: 0.02
   c2: 0.1
-  eps10_hz: 1.0
+  eps10_hz: 0.3            # paper: 1.0
   eps20_hz: 2.0
 
 excitation:

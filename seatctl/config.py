@@ -152,15 +152,22 @@ class ControllerConfig:
     name: str = fld("abcc", choices=CONTROLLERS)
     passive_current_a: float = fld(0.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A)
     i_min_a: float = fld(
-        0.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="bias current of the backstepping laws"
+        0.2, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="bias current of the backstepping laws"
     )
-    k1: float = fld(10.0, lo=0.0, lo_open=True)
-    k2: float = fld(10.0, lo=0.0, lo_open=True)
+    k1: float = fld(30.0, lo=0.0, lo_open=True, doc="paper: 10")
+    k2: float = fld(30.0, lo=0.0, lo_open=True, doc="paper: 10")
     r: float = fld(0.001, lo=0.0, doc="adaptation gain")
     mass_min_kg: float = fld(50.0, lo=1.0)
     mass_max_kg: float = fld(110.0, lo=1.0)
     mass_init_kg: float = fld(80.0, lo=1.0)
-    tau_c_s: float = fld(0.040, lo=0.0, hi=0.5, doc="compensator window tau_c")
+    tau_c_s: float = fld(0.060, lo=0.0, hi=0.5, doc="compensator window tau_c; paper: 0.04")
+    backoff_start_hz: float = fld(
+        3.5, lo=0.0, lo_open=True, doc="abcc: relative-motion frequency where it backs off"
+    )
+    backoff_end_hz: float = fld(
+        5.0, lo=0.0, lo_open=True, doc="abcc: frequency at which it has backed off to 0 A"
+    )
+    backoff_window_s: float = fld(1.0, lo=0.01, doc="abcc: averaging time of that frequency")
     l1: float = fld(0.05, lo=0.0)
     l2: float = fld(0.03, lo=0.0, lo_open=True)
     n1: float = fld(0.005, lo=0.0)
@@ -169,13 +176,16 @@ class ControllerConfig:
     d2: float = fld(200.0, lo=0.0, lo_open=True)
     c1: float = fld(0.02, lo=0.0)
     c2: float = fld(0.1, lo=0.0)
-    eps10_hz: float = fld(1.0, lo=0.0, lo_open=True)
+    eps10_hz: float = fld(0.3, lo=0.0, lo_open=True, doc="paper: 1.0")
     eps20_hz: float = fld(2.0, lo=0.0, lo_open=True)
 
     def validate(self, prefix: str) -> None:
         if not self.mass_min_kg < self.mass_max_kg:
             raise ConfigError(f"{prefix}.mass_min_kg", "must be below mass_max_kg",
                               f"< {self.mass_max_kg}")
+        if not self.backoff_start_hz < self.backoff_end_hz:
+            raise ConfigError(f"{prefix}.backoff_end_hz", "must be above backoff_start_hz",
+                              f"> {self.backoff_start_hz}")
         if not self.mass_min_kg <= self.mass_init_kg <= self.mass_max_kg:
             raise ConfigError(f"{prefix}.mass_init_kg", "outside the mass bounds",
                               f"{self.mass_min_kg} to {self.mass_max_kg}")

@@ -17,21 +17,47 @@ Two compensators:
 
 - ``paper`` (``abcc-paper``): S integrates the requested force u, as the paper writes it.
   A semi-active damper can only deliver part of u (it dissipates; the current is clamped
-  to [0, I_max]), so S predicts a velocity change that never comes.
-- ``achievable`` (``abcc``): S integrates the vertical force the commanded current will
-  really add, -r_d (F_d(I) - F_d(0)) at the state it was commanded in, so the prediction
-  uses what is in the pipeline, not what was wished for.
+  to [0, I_max]), so S predicts a velocity change that never comes, and the law still
+  acts on the present state although its current lands tau later.
+- ``predictive`` (``abcc``): the same idea, predicting where the seat will be when the
+  current lands, but from what the sensors measure rather than from what was wished
+  for: every state the law uses (seat, base, relative motion, reference) is carried
+  tau_c ahead with the measured accelerations held over the window
+  (x(t + tau) = x + tau x' + tau^2/2 x'', x'(t + tau) = x' + tau x''), and the force, the
+  passive-force cancellation and the inverse model are all evaluated on that predicted
+  state. S is then zero: the prediction already contains the force in the pipeline,
+  because it is in the measured acceleration.
+
+  A prediction over tau is only as good as the motion is slow against it: its error
+  grows as (w tau)^3. ``abcc`` therefore tracks the frequency of the relative motion,
+  w = sqrt(<q''^2> / <q'^2>) (running mean squares), and backs the current off linearly
+  to 0 A between ``backoff_start_hz`` and ``backoff_end_hz``: on high-frequency inputs a
+  late damper force does more harm than none (the 0 A seat isolates them best).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from seatctl.control.estimator import EST_Q, EST_QD, EST_X, EST_XD, EST_Z, EST_ZD
+from seatctl.control.estimator import (
+    EST_ACC_BASE,
+    EST_ACC_SEAT,
+    EST_Q,
+    EST_QD,
+    EST_X,
+    EST_XD,
+    EST_Z,
+    EST_ZD,
+)
 from seatctl.control.params import (
     COMP_NONE,
     COMP_PAPER,
+    COMP_PREDICTIVE,
+    MS_REL_ACC,
+    MS_REL_VEL,
     REC_E1,
     REC_E2,
     REC_FORCE,
@@ -50,6 +76,24 @@ from seatctl.model.damper import damper_force, inverse_current
 from seatctl.model.plant import suspension_force
 
 
+
+@kernel
+def _backoff_gain(p: ControllerParams, state: NDArray[np.float64], rel_vel: float,
+                  rel_acc: float) -> float:
+    # Frequency of the relative motion from running mean squares (0 before any motion).
+    a = p.backoff_alpha
+    state[MS_REL_VEL] += a * (rel_vel * rel_vel - state[MS_REL_VEL])
+    state[MS_REL_ACC] += a * (rel_acc * rel_acc - state[MS_REL_ACC])
+    if not state[MS_REL_VEL] > 0.0:
+        return 1.0
+    w = math.sqrt(state[MS_REL_ACC] / state[MS_REL_VEL])
+    if w <= p.backoff_start_rad_s:
+        return 1.0
+    if w >= p.backoff_end_rad_s:
+        return 0.0
+    return (p.backoff_end_rad_s - w) / (p.backoff_end_rad_s - p.backoff_start_rad_s)
+
+
 @kernel
 def backstepping_step(p: ControllerParams, compensator: int, state: NDArray[np.float64],
                       est: NDArray[np.float64], rec: NDArray[np.float64]) -> float:
@@ -60,7 +104,7 @@ def backstepping_step(p: ControllerParams, compensator: int, state: NDArray[np.f
     p
         Controller parameters (gains, bounds, the controller's model of the plant).
     compensator
-        ``COMP_NONE``, ``COMP_PAPER`` or ``COMP_ACHIEVABLE``.
+        ``COMP_NONE``, ``COMP_PAPER`` or ``COMP_PREDICTIVE``.
     state
         Controller state (reference model, theta^, force memory), updated in place.
     est
@@ -71,13 +115,27 @@ def backstepping_step(p: ControllerParams, compensator: int, state: NDArray[np.f
     x, xd, z, zd, q, qd = est[EST_X], est[EST_XD], est[EST_Z], est[EST_ZD], est[EST_Q], est[EST_QD]
     m = p.model
     x1r, x2r, dx2r = reference_outputs(state, z, zd, p.ref)
+    z_now, zd_now = z, zd
+    if compensator == COMP_PREDICTIVE:
+        tau = p.tau_c_ticks * p.period_s
+        acc_seat = est[EST_ACC_SEAT]
+        acc_rel = acc_seat - est[EST_ACC_BASE]
+        half_tau2 = 0.5 * tau * tau
+        x = x + tau * xd + half_tau2 * acc_seat
+        xd = xd + tau * acc_seat
+        q = q + tau * qd + half_tau2 * acc_rel
+        qd = qd + tau * acc_rel
+        z = x - q
+        zd = xd - qd
+        x1r = x1r + tau * x2r + half_tau2 * dx2r
+        x2r = x2r + tau * dx2r
     e1 = x - x1r
     x2d = x2r - p.k1 * e1
     dx2d = dx2r - p.k1 * (xd - x2r)
 
     n_mem = p.tau_c_ticks
     s_int = 0.0
-    if compensator != COMP_NONE and n_mem > 0:
+    if compensator == COMP_PAPER and n_mem > 0:
         for j in range(n_mem):
             s_int += state[RING_START + j]
         s_int *= p.period_s
@@ -100,17 +158,18 @@ def backstepping_step(p: ControllerParams, compensator: int, state: NDArray[np.f
     v_d = m.r_d * qd
     f_zero = damper_force(0.0, x_d, v_d, m.damper)
     current = inverse_current(f_zero - u / m.r_d, x_d, v_d, m.damper, p.i_max_a)
+    if current < p.i_min_a:
+        current = p.i_min_a
+    if compensator == COMP_PREDICTIVE:
+        current *= _backoff_gain(p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE])
 
-    if compensator != COMP_NONE and n_mem > 0:
-        if compensator == COMP_PAPER:
-            remembered = u
-        else:
-            remembered = -m.r_d * (damper_force(current, x_d, v_d, m.damper) - f_zero)
+    if compensator == COMP_PAPER and n_mem > 0:
         pos = int(state[RING_POS])
-        state[RING_START + pos] = remembered
+        state[RING_START + pos] = u
         state[RING_POS] = (pos + 1) % n_mem
 
-    reference_advance(state, z, zd, p.ref, p.period_s)
+    # The reference model lives in the present: it is driven by the measured base motion.
+    reference_advance(state, z_now, zd_now, p.ref, p.period_s)
 
     rec[REC_FORCE] = u
     rec[REC_X1R] = x1r

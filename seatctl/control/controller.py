@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from seatctl.config import Config
 from seatctl.control.backstepping import backstepping_step
 from seatctl.control.params import (
-    COMP_ACHIEVABLE,
+    COMP_PREDICTIVE,
     COMP_NONE,
     COMP_PAPER,
     KIND_ABC,
@@ -56,7 +56,7 @@ def controller_step(p: ControllerParams, state: NDArray[np.float64],
     if p.kind == KIND_ABC:
         return backstepping_step(p, COMP_NONE, state, est, rec)
     if p.kind == KIND_ABCC:
-        return backstepping_step(p, COMP_ACHIEVABLE, state, est, rec)
+        return backstepping_step(p, COMP_PREDICTIVE, state, est, rec)
     if p.kind == KIND_ABCC_PAPER:
         return backstepping_step(p, COMP_PAPER, state, est, rec)
     rec[:] = 0.0

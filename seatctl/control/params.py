@@ -21,11 +21,14 @@ KINDS: dict[str, int] = {
 }
 
 #: Compensator variants of the backstepping law.
-COMP_NONE, COMP_PAPER, COMP_ACHIEVABLE = 0, 1, 2
+COMP_NONE, COMP_PAPER, COMP_PREDICTIVE = 0, 1, 2
 
-# Controller state: reference model first, then theta^, then the force memory ring.
+# Controller state: reference model first, then theta^, the mean squares of relative
+# velocity and acceleration (back-off), then the force memory ring.
 THETA_HAT = REFERENCE_STATE_SIZE
-RING_POS = THETA_HAT + 1
+MS_REL_VEL = THETA_HAT + 1
+MS_REL_ACC = MS_REL_VEL + 1
+RING_POS = MS_REL_ACC + 1
 RING_START = RING_POS + 1
 
 #: What every controller writes to its record vector each tick.
@@ -43,6 +46,7 @@ class ControllerParams(NamedTuple):
 
     kind: int
     passive_current_a: float
+    i_min_a: float
     i_max_a: float
     k1: float
     k2: float
@@ -52,6 +56,9 @@ class ControllerParams(NamedTuple):
     theta_init: float
     period_s: float
     tau_c_ticks: int
+    backoff_start_rad_s: float
+    backoff_end_rad_s: float
+    backoff_alpha: float
     ref: ReferenceParams
     model: PlantParams
 
@@ -63,6 +70,7 @@ def controller_params(config: Config) -> ControllerParams:
     return ControllerParams(
         kind=KINDS[c.name],
         passive_current_a=min(c.passive_current_a, config.watchdog.i_max_a),
+        i_min_a=min(c.i_min_a, config.watchdog.i_max_a),
         i_max_a=config.watchdog.i_max_a,
         k1=c.k1,
         k2=c.k2,
@@ -72,6 +80,9 @@ def controller_params(config: Config) -> ControllerParams:
         theta_init=1.0 / c.mass_init_kg,
         period_s=period_s,
         tau_c_ticks=int(math.floor(c.tau_c_s / period_s + 0.5)),
+        backoff_start_rad_s=2.0 * math.pi * c.backoff_start_hz,
+        backoff_end_rad_s=2.0 * math.pi * c.backoff_end_hz,
+        backoff_alpha=min(1.0, period_s / c.backoff_window_s),
         ref=reference_params(c),
         model=plant_params(config.plant, period_s),
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -81,6 +82,11 @@ class RunResult:
     record_path: str | None = None
     final_current_a: float = 0.0
     amplifier_enabled_at_exit: bool = False
+    #: CLOCK_MONOTONIC [s] when activation ended and when the first control tick wrote.
+    activated_monotonic_s: float = math.nan
+    first_tick_monotonic_s: float = math.nan
+    #: From the creation of this process to the first control tick [s].
+    startup_s: float = math.nan
 
 
 class StopFlag:
@@ -160,12 +166,15 @@ class ControlDaemon:
         self.metrics_buffer = MetricsBuffer()
         self.recorder = recorder
         self.row = np.zeros(len(RECORD_CHANNELS))
-        self.notifier = SdNotifier(log=self.log)
+        # Children (fake peers, load generators) must not speak for this service.
+        self.notifier = SdNotifier(log=self.log, unset_environment=True)
         self.input_paced = config.runtime.pacing == "input"
         self.active = False
         self.ticks = 0
         self.refused: list[str] = []
         self.last_current_a = 0.0
+        self.activated_monotonic_s = math.nan
+        self.first_tick_monotonic_s = math.nan
 
     # -- lifecycle -------------------------------------------------------------------
     def activate(self) -> None:
@@ -196,6 +205,7 @@ class ControlDaemon:
             raise HalError(f"only {seen} of {rest_ticks} samples arrived during activation")
         estimator_finish_calibration(self.est_state)
         current.enable()
+        self.activated_monotonic_s = time.monotonic()
         self.notifier.ready(status="activated")
         self.log.info("activated", backend=self.config.backend.name,
                       controller=self.config.controller.name, offset_samples=seen)
@@ -247,8 +257,15 @@ class ControlDaemon:
         ping_s = self.notifier.ping_interval_s()
         ping_every = max(1, int(ping_s / rt.period_s)) if ping_s else 0
         gc_guard = frozen_gc() if rt.freeze_gc else _no_gc_guard()
-        with gc_guard:
-            return self._loop(max_ticks, stop, tick_hook, status_every, ping_every)
+        # The recorder's writer thread shares the GIL: hand it back within half a tick
+        # instead of CPython's default 5 ms, or a wake-up can wait for the writer.
+        previous_switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(previous_switch, rt.period_s / 2))
+        try:
+            with gc_guard:
+                return self._loop(max_ticks, stop, tick_hook, status_every, ping_every)
+        finally:
+            sys.setswitchinterval(previous_switch)
 
     def _loop(self, max_ticks: int | None, stop: StopFlag,
               tick_hook: Callable[[int], None] | None, status_every: int,
@@ -328,6 +345,8 @@ class ControlDaemon:
                 self.notifier.watchdog()
             if tick % status_every == 0:
                 self._report_window()
+            if tick == 1 and self.first_tick_monotonic_s != self.first_tick_monotonic_s:
+                self.first_tick_monotonic_s = time.monotonic()  # NaN until the first tick
             if tick_hook is not None:
                 tick_hook(tick)
         return "duration"
@@ -380,6 +399,7 @@ def run_daemon(config: Config, *, duration_s: float | None = None,
         Metrics, timing figures, watchdog trips and backend counters.
     """
     from seatctl.metrics.summary import compute_metrics
+    from seatctl.runtime.startup import process_start_monotonic_s
 
     period_s = config.runtime.period_s
     if backend is None:
@@ -393,7 +413,9 @@ def run_daemon(config: Config, *, duration_s: float | None = None,
                      controller=config.controller.name, excitation=config.excitation.name)
         recorder = Recorder(Path(record), RECORD_CHANNELS, attrs,
                             flush_interval_s=config.recorder.flush_interval_s,
-                            period_s=period_s)
+                            period_s=period_s,
+                            # On the virtual clock the loop outruns any disk: wait for it.
+                            drop_when_behind=config.runtime.clock != "virtual")
     daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder)
     stop = stop if stop is not None else StopFlag()
     max_ticks = None if duration_s is None else int(round(duration_s / period_s))
@@ -430,4 +452,7 @@ def run_daemon(config: Config, *, duration_s: float | None = None,
         record_path=str(record) if record is not None else None,
         final_current_a=daemon.last_current_a,
         amplifier_enabled_at_exit=status.enabled,
+        activated_monotonic_s=daemon.activated_monotonic_s,
+        first_tick_monotonic_s=daemon.first_tick_monotonic_s,
+        startup_s=daemon.first_tick_monotonic_s - process_start_monotonic_s(),
     )
