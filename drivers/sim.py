@@ -7,11 +7,18 @@ at rest and the platform has not started, exactly as in :mod:`seatctl.simulation
 virtual-clock ``seatctl run`` reproduces ``seatctl simulate`` sample for sample.
 
 The fakes of the hardware far ends (:mod:`drivers.fakes`) run this same seat.
+
+Observation from outside the process: when ``SEATCTL_SIM_APPLIED_LOG`` names a file, the
+simulated amplifier appends one line per change of its state (``enable``, ``safe``, and
+``write <commanded A> applied <A reaching the coil>`` whenever either value changes),
+line-buffered so that a test can see the last state even after a ``kill -9``.
 """
 
 from __future__ import annotations
 
-from typing import Any, Self
+import os
+import time
+from typing import IO, Any, Self
 
 import numpy as np
 
@@ -29,6 +36,9 @@ from seatctl.model.plant import (
 from seatctl.model.sensors import NoiseStream, measure, noise_seed, sensor_params
 
 _NOISE_BLOCK = 4096
+
+#: Environment variable naming the file the simulated amplifier logs its state to.
+APPLIED_LOG_ENV = "SEATCTL_SIM_APPLIED_LOG"
 
 
 class SimulatedSeat:
@@ -144,20 +154,39 @@ class SimCurrentPort(CurrentPort):
         self.thermal_fault = False
         self.last_written_a = 0.0
         self.writes = 0
+        path = os.environ.get(APPLIED_LOG_ENV)
+        self._log: IO[str] | None = open(path, "a", buffering=1) if path else None  # noqa: SIM115
+        self._logged: tuple[float, float] | None = None
+
+    def _observe(self, event: str) -> None:
+        if self._log is not None:
+            self._log.write(f"{time.monotonic():.6f} {event} enabled {int(self.enabled)}\n")
 
     def write(self, current_a: float) -> None:
         applied = current_a if self.enabled and not self.thermal_fault else 0.0
         self.last_written_a = current_a
         self.writes += 1
         self._seat.apply(applied)
+        if self._log is not None and self._logged != (current_a, applied):
+            self._logged = (current_a, applied)
+            self._observe(f"write {current_a!r} applied {applied!r}")
 
     def enable(self) -> None:
         self.enabled = True
+        self._observe("enable")
 
     def safe(self) -> None:
         self.last_written_a = 0.0
         self.enabled = False
         self._seat.last_current_a = 0.0
+        self._logged = None
+        self._observe("safe")
+
+    def close_log(self) -> None:
+        """Close the observation log, if any (later state changes go unlogged)."""
+        if self._log is not None:
+            self._log.close()
+            self._log = None
 
     def status(self) -> AmplifierStatus:
         return AmplifierStatus(enabled=self.enabled, thermal_fault=self.thermal_fault,
@@ -196,6 +225,7 @@ class SimBackend(Backend):
 
     def close(self) -> None:
         self._current.safe()
+        self._current.close_log()
         self.is_open = False
 
     # Fault injection for tests and for commissioning drills.

@@ -73,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
         "backend_counters": result.backend_counters,
         "refused_privileges": result.refused_privileges,
         "final_current_a": result.final_current_a,
+        "amplifier_enabled_at_exit": result.amplifier_enabled_at_exit,
+        "startup_s": result.startup_s,
+        "activated_monotonic_s": result.activated_monotonic_s,
+        "first_tick_monotonic_s": result.first_tick_monotonic_s,
         "record": result.record_path,
     })
     if args.json:
@@ -85,7 +89,10 @@ def run(args: argparse.Namespace) -> int:
 def _print_summary(payload: dict[str, Any]) -> None:
     print(f"seatctl run: {payload['controller']} on {payload['backend']} "
           f"({payload['clock']} clock), {payload['ticks']} ticks, stopped by "
-          f"{payload['stopped_by']}, final current {payload['final_current_a']:.3f} A")
+          f"{payload['stopped_by']}, final current {payload['final_current_a']:.3f} A, "
+          f"amplifier {'enabled' if payload['amplifier_enabled_at_exit'] else 'disabled'}")
+    if payload["startup_s"] == payload["startup_s"]:  # NaN when no tick ran
+        print(f"start-up: {payload['startup_s']:.2f} s from process start to the first tick")
     keys = ("fw_rms", "vdv", "mtvv", "crest", "rms_rd", "acc_pp", "rd_pp", "acc_peak", "seat",
             "i_mean")
     metrics = {k: payload[k] for k in keys if k in payload}
