@@ -1,0 +1,141 @@
+"""A ``seatctl run`` child process watched from the test: its log lines, its amplifier.
+
+The daemon logs JSON lines on stderr when stderr is not a terminal; a reader thread keeps
+them and notes when the ``activated`` line arrived. With ``SEATCTL_SIM_APPLIED_LOG`` the
+sim backend's amplifier appends its state changes to a file (see :mod:`drivers.sim`),
+which is how a test sees the last current written by a process it killed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from drivers.sim import APPLIED_LOG_ENV
+
+
+def seatctl_command() -> list[str]:
+    """The installed ``seatctl`` console script beside this interpreter, or ``-m``."""
+    script = Path(sys.executable).with_name("seatctl")
+    if script.is_file():
+        return [str(script)]
+    return [sys.executable, "-m", "seatctl.cli"]
+
+
+def child_env(**extra: str) -> dict[str, str]:
+    """This environment without systemd's variables, plus ``extra``."""
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", APPLIED_LOG_ENV)
+    }
+    env.update(extra)
+    return env
+
+
+class Daemon:
+    """A running ``seatctl`` child with its stderr read line by line in the background.
+
+    Parameters
+    ----------
+    args
+        Arguments after ``seatctl``.
+    env
+        Environment of the child (see :func:`child_env`).
+    """
+
+    def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.launched_monotonic_s = time.monotonic()
+        self.proc = subprocess.Popen(
+            [*seatctl_command(), *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        self.stderr_lines: list[str] = []
+        self.activated = threading.Event()
+        self.activated_seen_s = float("nan")
+        self._reader = threading.Thread(target=self._read_stderr, daemon=True)
+        self._reader.start()
+
+    def _read_stderr(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.stderr_lines.append(line)
+            if not self.activated.is_set() and '"activated"' in line:
+                self.activated_seen_s = time.monotonic()
+                self.activated.set()
+
+    def wait_activated(self, timeout_s: float = 120.0) -> None:
+        """Block until the daemon logged ``activated``; fail with its stderr if it died."""
+        deadline = time.monotonic() + timeout_s
+        while not self.activated.wait(0.1):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self._reader.join(2.0)
+                raise AssertionError(
+                    f"daemon did not activate (rc={self.proc.poll()}):\n"
+                    + "".join(self.stderr_lines)
+                )
+
+    def finish(self, timeout_s: float = 120.0) -> tuple[int, str, str]:
+        """Wait for exit; returns ``(returncode, stdout, stderr)``."""
+        try:
+            out, _ = self.proc.communicate(timeout=timeout_s)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+        self._reader.join(5.0)
+        return self.proc.returncode, out, "".join(self.stderr_lines)
+
+    def kill(self) -> None:
+        """Make sure the child is gone (test teardown)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+@dataclass(frozen=True, slots=True)
+class AmplifierEvent:
+    """One line of the sim amplifier's state log."""
+
+    t_s: float
+    kind: str  # "write", "enable" or "safe"
+    commanded_a: float
+    applied_a: float
+    enabled: bool
+
+
+def read_applied_log(path: Path) -> list[AmplifierEvent]:
+    """Parse the file ``SEATCTL_SIM_APPLIED_LOG`` named (a torn last line is ignored)."""
+    events: list[AmplifierEvent] = []
+    if not path.exists():
+        return events
+    for line in path.read_text().splitlines():
+        parts = line.split()
+        try:
+            if parts[1] == "write":
+                events.append(
+                    AmplifierEvent(
+                        float(parts[0]), "write", float(parts[2]), float(parts[4]), parts[6] == "1"
+                    )
+                )
+            else:
+                events.append(AmplifierEvent(float(parts[0]), parts[1], 0.0, 0.0, parts[3] == "1"))
+        except (IndexError, ValueError):
+            continue
+    return events
+
+
+def json_payload(stdout: str) -> dict[str, Any]:
+    """The ``--json`` object printed on stdout."""
+    payload: dict[str, Any] = json.loads(stdout)
+    return payload
