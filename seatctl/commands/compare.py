@@ -1,0 +1,58 @@
+"""``seatctl compare``: every controller, the paper's cases and the constant-current baseline."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from seatctl.commands.common import add_config_options, config_from_args, print_json
+from seatctl.errors import UsageError
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add the ``compare`` subcommand."""
+    p = sub.add_parser(
+        "compare", help="compare the controllers against the paper and constant currents",
+        description="Simulate passive, skyhook, ABC, ABC-C (ours and the paper's) under the "
+        "paper's harmonic, bump and EM3 cases, the mass sweep and every EM class, beside "
+        "the passive seat at constant currents; write a Markdown report with plots.",
+    )
+    add_config_options(p)
+    p.add_argument("--out", metavar="DIR", default="compare-report",
+                   help="folder for report.md and the PNG figures (default: compare-report)")
+    p.add_argument("--quick", action="store_true",
+                   help="only the paper's three cases and the mass sweep (no other EM classes)")
+    p.add_argument("--no-plots", action="store_true", help="write the report without figures")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``seatctl compare``."""
+    from seatctl.comparison import plan, run_comparison
+    from seatctl.comparison_report import claims, write_report
+    from seatctl.progress import Progress
+
+    config = config_from_args(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    total = len(plan(config, quick=args.quick))
+    with Progress(total, "compare", force=sys.stderr.isatty()) as bar:
+        result = run_comparison(config, quick=args.quick, progress=bar.update)
+    report = write_report(result, out, plots=not args.no_plots)
+    rows = claims(result)
+    if args.json:
+        payload: dict[str, Any] = {
+            "report": str(report),
+            "claims": [{"claim": c, "paper": p, "here": h, "holds": ok} for c, p, h, ok in rows],
+            "runs": [{"case": r.case, "controller": r.controller, "mass_kg": r.mass_kg,
+                      "current_a": r.current_a, **r.metrics} for r in result.runs],
+        }
+        print_json(payload)
+    else:
+        for claim, paper, here, holds in rows:
+            print(f"[{'yes' if holds else 'no '}] {claim}: paper {paper}; here {here}")
+        print(f"wrote {report}")
+    return 0
