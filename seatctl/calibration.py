@@ -15,7 +15,14 @@ Every run settles for ``settle_s`` and is measured over the following ``measure_
     score = (w_a a / a_passive + w_d d / d_passive) / (w_a + w_d)
 
 with ``a`` an acceleration metric (default FW-RMS) and ``d`` a relative-displacement
-metric (default RMS_rd), so the passive seat scores 1 and lower is better.
+metric (default RMS_rd), so the passive seat scores 1 and lower is better. The default
+weights are 1 and 0: displacement is measured and reported for every run but does not
+steer the choice. Measured on the simulated plant (harmonic 8 mm, 2 Hz), RMS_rd of the
+predictive ``abcc`` rises with tau_c whatever the plant delay, so a displacement weight
+comparable to the acceleration's pulls the optimum to 0-20 ms and stops it following the
+plant's delay, while the FW-RMS optimum follows it. ``--weights 1,1`` gives the paper's
+equal weighting. 30 s of measurement (60 cycles) is what makes the flat FW-RMS minimum
+repeatable; 8 s of settling lets the slow estimator and adaptation transients pass.
 
 Where the trials run is a :class:`TrialRunner`: :class:`SimulatorRunner` runs them on the
 simulated plant through :func:`seatctl.simulation.simulate` in a process pool;
@@ -89,7 +96,7 @@ class Score:
     """
 
     acc_weight: float = 1.0
-    disp_weight: float = 1.0
+    disp_weight: float = 0.0
     acc_metric: str = "fw_rms"
     disp_metric: str = "rms_rd"
 
@@ -190,7 +197,16 @@ class Trial:
         """The trial as a flat table row: ``tau_s``, ``score``, ``stage`` and the metrics."""
         out: dict[str, Any] = {"tau_s": self.tau_s, "score": self.score, "stage": self.label}
         out.update({k: self.metrics.get(k, math.nan) for k in TRIAL_METRICS})
-        out.update(stopped_by=self.outcome.stopped_by, final_current_a=self.outcome.final_current_a)
+        o = self.outcome
+        out.update(
+            stopped_by=o.stopped_by,
+            final_current_a=o.final_current_a,
+            amplifier_enabled_at_exit=o.amplifier_enabled_at_exit,
+            # time.monotonic of the run (0 on the simulator): lets a test or a log
+            # reader check what the hardware did between runs.
+            started_t=o.started_t,
+            ended_t=o.ended_t,
+        )
         return out
 
 
@@ -248,13 +264,6 @@ class CalibrationResult:
     def to_dict(self) -> dict[str, Any]:
         """The result as JSON-ready data: ``tau_s`` at the top, one ``table`` row per run."""
 
-        def ref(trial: Trial | None) -> dict[str, Any] | None:
-            if trial is None:
-                return None
-            out: dict[str, Any] = {"score": trial.score}
-            out.update({k: trial.metrics.get(k, math.nan) for k in TRIAL_METRICS})
-            return out
-
         return {
             "tau_s": self.tau_s,
             "tau_ms": None if self.tau_s is None else round(self.tau_s * 1e3, 6),
@@ -271,8 +280,8 @@ class CalibrationResult:
                 "weights": [self.score.acc_weight, self.score.disp_weight],
             },
             "best": None if self.best is None else self.best.row(),
-            "passive": ref(self.passive),
-            "abc": ref(self.abc),
+            "passive": None if self.passive is None else self.passive.row(),
+            "abc": None if self.abc is None else self.abc.row(),
             "table": [t.row() for t in self.trials],
             "wall_time_s": self.wall_time_s,
         }
@@ -613,7 +622,7 @@ def calibrate_delay(
     runner: TrialRunner,
     controller: str = "abcc",
     settle_s: float = 8.0,
-    measure_s: float = 8.0,
+    measure_s: float = 30.0,
     excitation: str | None = "harmonic",
     score: Score | None = None,
     refine_step_s: float = 0.002,
@@ -638,7 +647,7 @@ def calibrate_delay(
         Excitation of each run (``harmonic``: the paper's 2 Hz test); None keeps the
         config's.
     score
-        Score definition; default FW-RMS and RMS_rd, weighted equally.
+        Score definition; default FW-RMS alone (see the module docstring for why).
     refine_step_s
         Step of the finer grid around the coarse optimum, within one coarse step either
         side [s]; 0 turns the refinement off.

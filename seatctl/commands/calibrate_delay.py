@@ -89,15 +89,16 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--measure",
         type=float,
-        default=8.0,
+        default=30.0,
         metavar="S",
-        help="measurement window of each run [s] (default 8)",
+        help="measurement window of each run [s] (default 30)",
     )
     p.add_argument(
         "--weights",
-        default="1,1",
+        default="1,0",
         metavar="A,D",
-        help="weights of acceleration and displacement in the score (default 1,1)",
+        help="weights of acceleration and displacement in the score "
+        "(default 1,0: acceleration only; 1,1 is the paper's equal weighting)",
     )
     p.add_argument(
         "--acc-metric",

@@ -1,0 +1,380 @@
+"""Delay calibration (paper 4.2, Fig. 18): grid, score, search, runners, config write-back."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import pytest
+import yaml
+
+# pytest puts this folder on sys.path for a top-level test module, and the (package-less)
+# tests/hal/ folder there would then shadow the installed `hal` as a namespace package.
+_HERE = str(Path(__file__).resolve().parent)
+sys.path[:] = [p for p in sys.path if str(Path(p or ".").resolve()) != _HERE]
+if getattr(sys.modules.get("hal"), "__file__", "") is None:
+    del sys.modules["hal"]
+
+from seatctl.calibration import (
+    CalibrationResult,
+    DaemonRunner,
+    Score,
+    SimulatorRunner,
+    TrialOutcome,
+    TrialSpec,
+    calibrate_delay,
+    format_tau,
+    refine_grid,
+    set_tau_in_yaml,
+    tau_grid,
+)
+from seatctl.config import default_config_path, load_config, with_overrides
+from seatctl.errors import ConfigError, UsageError
+
+#: Short runs for the tests that check bookkeeping rather than the optimum.
+FAST = {"settle_s": 2.0, "measure_s": 4.0}
+
+
+def _sim_config(**overrides: object):  # noqa: ANN202 - test helper
+    return with_overrides(load_config(), {"runtime.clock": "virtual", **overrides})
+
+
+# -- grid and score ------------------------------------------------------------------
+
+
+def test_grid_is_snapped_to_ticks_and_deduplicated() -> None:
+    grid = tau_grid(0.0, 0.1, 0.01, 0.001)
+    assert grid == [round(0.01 * i, 9) for i in range(11)]
+    # 0.4 ms steps on a 1 ms tick: values that land on the same tick are run once.
+    assert tau_grid(0.0, 0.002, 0.0004, 0.001) == [0.0, 0.001, 0.002]
+
+
+def test_grid_refuses_empty_or_reversed_ranges() -> None:
+    with pytest.raises(UsageError, match="below"):
+        tau_grid(0.05, 0.01, 0.01, 0.001)
+    with pytest.raises(UsageError, match="positive"):
+        tau_grid(0.0, 0.1, 0.0, 0.001)
+    with pytest.raises(UsageError):
+        tau_grid(-0.01, 0.1, 0.01, 0.001)
+
+
+def test_refine_grid_stays_within_one_coarse_step_and_the_range() -> None:
+    assert refine_grid(0.04, 0.01, 0.002, 0.0, 0.1, 0.001) == [
+        0.03,
+        0.032,
+        0.034,
+        0.036,
+        0.038,
+        0.04,
+        0.042,
+        0.044,
+        0.046,
+        0.048,
+        0.05,
+    ]
+    assert refine_grid(0.0, 0.01, 0.005, 0.0, 0.1, 0.001) == [0.0, 0.005, 0.01]
+    # A finer step than the tick cannot be realised: it becomes one tick.
+    assert refine_grid(0.04, 0.002, 0.0001, 0.0, 0.1, 0.001) == [
+        0.038,
+        0.039,
+        0.04,
+        0.041,
+        0.042,
+    ]
+
+
+def test_score_is_one_for_the_passive_run_and_weights_the_two_terms() -> None:
+    passive = {"fw_rms": 2.0, "rms_rd": 0.004}
+    run = {"fw_rms": 1.0, "rms_rd": 0.004}  # half the acceleration, same displacement
+    assert Score().of(passive, passive) == pytest.approx(1.0)
+    assert Score(1.0, 1.0).of(run, passive) == pytest.approx(0.75)
+    assert Score().of(run, passive) == pytest.approx(0.5)  # default: acceleration only
+    assert Score(0.0, 1.0).of(run, passive) == pytest.approx(1.0)
+    assert Score(3.0, 1.0).of(run, passive) == pytest.approx((3 * 0.5 + 1) / 4)
+    assert Score().of({"fw_rms": math.nan, "rms_rd": 0.0}, passive) == math.inf
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"acc_weight": -1.0},
+        {"acc_weight": 0.0, "disp_weight": 0.0},
+        {"acc_metric": "rms_rd"},
+        {"disp_metric": "fw_rms"},
+    ],
+)
+def test_score_refuses_bad_definitions(kwargs: dict[str, object]) -> None:
+    with pytest.raises(UsageError):
+        Score(**kwargs)  # type: ignore[arg-type]
+
+
+# -- the search, on a runner with a known surface ------------------------------------
+
+
+class SurfaceRunner:
+    """A runner whose ABC-C score surface is a parabola with its minimum at ``best_s``.
+
+    Acceleration and displacement both grow with (tau - best)^2, so the true optimum is
+    known in closed form; ``stop_after`` simulates a stop request after N runs.
+    """
+
+    def __init__(self, best_s: float, stop_after: int | None = None) -> None:
+        self.best_s = best_s
+        self.stop_after = stop_after
+        self.stopped_by: str | None = None
+        self.ran: list[TrialSpec] = []
+
+    def run(
+        self, specs: Sequence[TrialSpec], on_done: Callable[[int, TrialOutcome], None]
+    ) -> dict[int, TrialOutcome]:
+        done: dict[int, TrialOutcome] = {}
+        for i, spec in enumerate(specs):
+            if self.stop_after is not None and len(self.ran) >= self.stop_after:
+                self.stopped_by = "SIGINT"
+                break
+            self.ran.append(spec)
+            name = spec.config.controller.name
+            if name == "passive":
+                acc, disp = 1.0, 0.004
+            elif name == "abc":
+                acc, disp = 0.8, 0.002
+            else:
+                err = (spec.config.controller.tau_c_s - self.best_s) * 1e3  # ms
+                acc, disp = 0.5 + 1e-4 * err**2, 0.001 + 1e-6 * err**2
+            metrics = {
+                "fw_rms": acc,
+                "acc_peak": 2 * acc,
+                "acc_pp": 4 * acc,
+                "rms_rd": disp,
+                "rd_pp": 3 * disp,
+            }
+            done[i] = TrialOutcome(metrics=metrics)
+            on_done(i, done[i])
+        return done
+
+
+@pytest.mark.parametrize("best_s", [0.017, 0.037, 0.083])
+def test_search_finds_the_optimum_to_the_tick_after_refinement(best_s: float) -> None:
+    runner = SurfaceRunner(best_s)
+    result = calibrate_delay(
+        load_config(), tau_grid(0.0, 0.1, 0.01, 0.001), runner=runner, refine_step_s=0.001
+    )
+    assert result.tau_s == pytest.approx(best_s)
+    assert result.complete
+    assert not result.at_edge
+    # Two references, 11 coarse, then the 1 ms grid within 10 ms either side (minus repeats).
+    assert len(runner.ran) == 2 + 11 + 18
+    taus = [t.tau_s for t in result.trials]
+    assert taus == sorted(taus)
+    assert result.passive is not None and result.passive.score == pytest.approx(1.0)
+    assert result.abc is not None and result.best is not None
+    assert result.best.score < result.abc.score
+
+
+def test_search_flags_an_optimum_at_the_end_of_the_range() -> None:
+    result = calibrate_delay(
+        load_config(),
+        tau_grid(0.0, 0.05, 0.01, 0.001),
+        runner=SurfaceRunner(0.09),
+        refine_step_s=0.002,
+    )
+    assert result.tau_s == pytest.approx(0.05)
+    assert result.at_edge
+
+
+def test_stopped_search_keeps_the_finished_runs_and_chooses_among_them() -> None:
+    runner = SurfaceRunner(0.037, stop_after=6)  # passive, abc, 0, 10, 20, 30 ms
+    result = calibrate_delay(load_config(), tau_grid(0.0, 0.1, 0.01, 0.001), runner=runner)
+    assert not result.complete
+    assert result.stopped_by == "SIGINT"
+    assert [t.tau_s for t in result.trials] == [0.0, 0.01, 0.02, 0.03]
+    assert result.tau_s == pytest.approx(0.03)
+    assert all(t.label == "coarse" for t in result.trials)  # no refinement after a stop
+
+
+def test_only_compensated_controllers_can_be_calibrated() -> None:
+    with pytest.raises(ConfigError, match="controller.name"):
+        calibrate_delay(load_config(), [0.0], runner=SurfaceRunner(0.0), controller="abc")
+
+
+# -- on the simulated plant ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def pool() -> SimulatorRunner:
+    with SimulatorRunner() as runner:
+        yield runner  # type: ignore[misc]
+
+
+def _sweep(pool: SimulatorRunner, **overrides: object) -> CalibrationResult:
+    pool.stopped_by = None
+    return calibrate_delay(
+        _sim_config(**overrides),
+        tau_grid(0.0, 0.12, 0.01, 0.001),
+        runner=pool,
+        refine_step_s=0.002,
+    )
+
+
+def test_simulated_runs_score_the_passive_seat_as_one_and_measure_every_metric(
+    pool: SimulatorRunner,
+) -> None:
+    result = calibrate_delay(_sim_config(), [0.0, 0.04], runner=pool, refine_step_s=0.0, **FAST)
+    assert result.complete
+    assert result.passive is not None and result.passive.score == pytest.approx(1.0)
+    for trial in result.trials:
+        for key in ("fw_rms", "acc_peak", "acc_pp", "rms_rd", "rd_pp"):
+            assert math.isfinite(trial.metrics[key]) and trial.metrics[key] > 0.0
+        # A harmonic's peak-to-peak is about twice its peak (an independent sanity check).
+        assert trial.metrics["acc_pp"] == pytest.approx(2 * trial.metrics["acc_peak"], rel=0.25)
+    assert result.abc is not None and result.abc.score < 1.0
+
+
+def test_default_plant_delay_is_found_between_30_and_60_ms(pool: SimulatorRunner) -> None:
+    result = _sweep(pool)
+    assert result.tau_s is not None and 0.030 <= result.tau_s <= 0.060
+    best = result.best
+    zero = next(t for t in result.trials if t.tau_s == 0.0)
+    assert best is not None and result.abc is not None
+    assert best.score < zero.score
+    assert best.score < result.abc.score
+
+
+def test_chosen_tau_follows_the_plant_delay(pool: SimulatorRunner) -> None:
+    short = _sweep(pool, **{"plant.delay_s": 0.02})
+    long = _sweep(pool, **{"plant.delay_s": 0.06})
+    assert short.tau_s is not None and long.tau_s is not None
+    # The tool measures: 40 ms more plant delay moves the optimum the same way, by
+    # roughly as much (within a coarse step).
+    assert long.tau_s - short.tau_s == pytest.approx(0.04, abs=0.015)
+
+
+def test_daemon_runs_reproduce_the_simulator_and_end_at_zero_amps() -> None:
+    config = _sim_config()
+    grid = [0.0, 0.02, 0.04]
+    kw = {"settle_s": 1.0, "measure_s": 2.0, "refine_step_s": 0.0}
+    with SimulatorRunner(workers=1) as sim:
+        fast = calibrate_delay(config, grid, runner=sim, **kw)
+    with DaemonRunner(pause_s=0.0, handle_signals=False) as daemon:
+        slow = calibrate_delay(config, grid, runner=daemon, **kw)
+    assert slow.complete
+    # Two ways to run the same loop: the compiled whole-run simulator and the daemon
+    # stepping the sim backend tick by tick on the virtual clock.
+    for a, b in zip(fast.trials, slow.trials, strict=True):
+        assert a.tau_s == b.tau_s
+        assert b.metrics["fw_rms"] == pytest.approx(a.metrics["fw_rms"], rel=1e-9)
+        assert b.metrics["rms_rd"] == pytest.approx(a.metrics["rms_rd"], rel=1e-9)
+    for trial in (*slow.trials, slow.passive, slow.abc):
+        assert trial is not None
+        assert trial.outcome.final_current_a == 0.0
+        assert not trial.outcome.amplifier_enabled_at_exit
+
+
+def test_stop_during_a_daemon_run_ends_the_sweep_safely_with_the_partial_table() -> None:
+    config = _sim_config()
+    runs = {"ticks": 0}
+
+    def hook(tick: int) -> None:
+        runs["ticks"] += 1
+        # Stop in the middle of the fourth run (passive, abc, 0 ms, then 20 ms).
+        if runs["ticks"] == 3 * 3000 + 1500:
+            runner.stop.set("SIGINT")
+
+    runner = DaemonRunner(pause_s=0.0, handle_signals=False, tick_hook=hook)
+    with runner:
+        result = calibrate_delay(
+            config,
+            [0.0, 0.02, 0.04],
+            runner=runner,
+            settle_s=1.0,
+            measure_s=2.0,
+            refine_step_s=0.0,
+        )
+    assert not result.complete and result.stopped_by == "SIGINT"
+    assert [t.tau_s for t in result.trials] == [0.0, 0.02]
+    interrupted = result.trials[1]
+    assert interrupted.outcome.stopped_by == "SIGINT" and interrupted.score == math.inf
+    assert result.tau_s == 0.0  # chosen among the complete runs only
+    for trial in (*result.trials, result.passive, result.abc):
+        assert trial is not None and trial.outcome.final_current_a == 0.0
+
+
+# -- writing tau_c into a config -----------------------------------------------------
+
+
+def test_tau_is_formatted_without_float_noise() -> None:
+    assert format_tau(0.043000000000000003) == "0.043"
+    assert format_tau(0.04) == "0.040"
+    assert format_tau(0.0) == "0.000"
+    assert format_tau(0.0425) == "0.0425"
+
+
+def test_packaged_config_changes_only_on_the_tau_line() -> None:
+    text = default_config_path().read_text(encoding="utf-8")
+    edited = set_tau_in_yaml(text, 0.043)
+    old_lines, new_lines = text.splitlines(), edited.splitlines()
+    assert len(old_lines) == len(new_lines)
+    changed = [(a, b) for a, b in zip(old_lines, new_lines, strict=True) if a != b]
+    assert len(changed) == 1
+    old, new = changed[0]
+    key, _, rest = old.partition(":")
+    assert key == "  tau_c_s"
+    value, hash_, comment = rest.partition("#")
+    assert new.startswith("  tau_c_s: 0.043")
+    if hash_:  # the comment survives, in its column
+        assert new.endswith("#" + comment) and new.index("#") == old.index("#")
+    assert yaml.safe_load(edited)["controller"]["tau_c_s"] == 0.043
+
+
+def test_value_is_replaced_with_its_comment_in_place() -> None:
+    text = "controller:\n  name: abcc\n  tau_c_s: 0.04    # the paper's value\n  k1: 10\n"
+    edited = set_tau_in_yaml(text, 0.052)
+    assert edited == "controller:\n  name: abcc\n  tau_c_s: 0.052   # the paper's value\n  k1: 10\n"
+
+
+def test_key_is_added_to_a_controller_block_without_it() -> None:
+    text = (
+        "# rig config\nplant:\n  mass_kg: 70   # driver\ncontroller:\n    name: abcc\n"
+        "    # gains\n    k1: 12\n\n# next section\nwatchdog:\n  i_max_a: 1.5\n"
+    )
+    edited = set_tau_in_yaml(text, 0.038)
+    assert any(line.startswith("    tau_c_s: 0.038") for line in edited.splitlines())
+    assert edited.index("tau_c_s") < edited.index("# next section")
+    for line in text.splitlines():
+        assert line in edited.splitlines()  # nothing else lost or changed
+    parsed = yaml.safe_load(edited)
+    assert parsed["controller"] == {"name": "abcc", "k1": 12, "tau_c_s": 0.038}
+    assert parsed["watchdog"] == {"i_max_a": 1.5}
+
+
+def test_controller_block_is_appended_to_a_minimal_file(tmp_path) -> None:  # noqa: ANN001
+    for text in ("plant:\n  mass_kg: 80\n", "plant:\n  mass_kg: 80", "", "# empty\n"):
+        edited = set_tau_in_yaml(text, 0.045)
+        assert edited.startswith(text)
+        parsed = yaml.safe_load(edited)
+        assert parsed["controller"] == {"tau_c_s": 0.045}
+        path = tmp_path / "c.yaml"
+        path.write_text(edited, encoding="utf-8")
+        assert load_config(path).controller.tau_c_s == 0.045
+
+
+def test_null_controller_and_crlf_files_are_edited_in_their_own_style() -> None:
+    edited = set_tau_in_yaml("controller:   # defaults\nplant: {}\n", 0.03)
+    assert yaml.safe_load(edited)["controller"] == {"tau_c_s": 0.03}
+    assert "# defaults" in edited
+    crlf = "controller:\r\n  name: abcc\r\n  tau_c_s: 0.040\r\n"
+    assert set_tau_in_yaml(crlf, 0.05) == "controller:\r\n  name: abcc\r\n  tau_c_s: 0.050\r\n"
+
+
+def test_nested_tau_keys_elsewhere_are_left_alone() -> None:
+    text = "extra:\n  tau_c_s: 1\ncontroller:\n  name: abcc\n"
+    parsed = yaml.safe_load(set_tau_in_yaml(text, 0.02))
+    assert parsed["extra"] == {"tau_c_s": 1}
+    assert parsed["controller"]["tau_c_s"] == 0.02
+
+
+def test_flow_style_controller_is_refused() -> None:
+    with pytest.raises(UsageError, match="by hand"):
+        set_tau_in_yaml("controller: {name: abcc, tau_c_s: 0.04}\n", 0.05)
