@@ -22,8 +22,9 @@ backend:
 
 runtime:
   pacing: input                # the board's sensor frames pace the loop
-  input_timeout_s: 0.001
+  input_timeout_s: 0.001       # one period: a missing sample is a stale tick, not a stall
 
 watchdog:
   i_max_a: 2.0
-  stale_ticks: 5
+  stale_ticks: 4               # 4 timed-out reads of 1 ms (+ ~0.15 ms wake-up each) -> 0 A
+                               # within 5 ms of the last sample

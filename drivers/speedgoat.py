@@ -114,6 +114,7 @@ class UdpSensorPort(SensorPort):
         self._backend = backend
         self.last_seq: int | None = None
         self._last_rx_t = -math.inf
+        self.resync_after_s = RESYNC_AFTER_S
 
     def _accept(self, data: bytes, sender: Any) -> SensorPacket | None:
         counters = self._backend.counts
@@ -128,7 +129,7 @@ class UdpSensorPort(SensorPort):
             counters["reject_" + result.value] += 1
             return None
         now = time.monotonic()
-        resync = now - self._last_rx_t > RESYNC_AFTER_S
+        resync = now - self._last_rx_t > self.resync_after_s
         if not resync and not seq_advances(result.seq, self.last_seq):
             counters["reject_sequence"] += 1
             return None

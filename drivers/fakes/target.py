@@ -82,6 +82,9 @@ class FakeTarget:
         self.last_command: CommandPacket | None = None
         self._last_cmd_seq: int | None = None
         self._last_cmd_rx_t = -1e9
+        self.resync_after_s = RESYNC_AFTER_S
+        self._thread: threading.Thread | None = None
+        self.summary: dict[str, Any] | None = None
         self.max_echo_lag = 0
         self._socket: socket.socket | None = None
         self.stop_event = threading.Event()
@@ -114,7 +117,7 @@ class FakeTarget:
             return None
         # A restarted host starts its counter again: after a heartbeat's silence the
         # session is over and the next command opens a new one.
-        fresh_session = now - self._last_cmd_rx_t > RESYNC_AFTER_S
+        fresh_session = now - self._last_cmd_rx_t > self.resync_after_s
         if not fresh_session and not seq_advances(result.seq, self._last_cmd_seq):
             self.rejects[Reject.SEQUENCE.value] += 1
             return None
@@ -208,4 +211,20 @@ class FakeTarget:
         )
         self.log.emit("summary", time.monotonic(), **summary)
         self.log.flush()
+        self.summary = summary
         return summary
+
+    def start(self) -> None:
+        """Open and run in a daemon thread (in-process tests)."""
+        if self._socket is None:
+            self.open()
+        self._thread = threading.Thread(target=self.run, name="fake-target", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout_s: float = 5.0) -> dict[str, Any] | None:
+        """Stop the thread and close the socket; returns the summary."""
+        self.stop_event.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        self.close()
+        return self.summary

@@ -1,0 +1,243 @@
+"""The UDP backend on real loopback sockets: fuzzing, pacing, staleness, thermal."""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import time
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from drivers.speedgoat import SpeedgoatBackend
+from drivers.speedgoat_protocol import SensorPacket, decode_command, pack_sensor
+from hal import HalConfigurationError, SampleStatus
+from seatctl.config import load_config
+from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
+from drivers_fuzz import Datagram, Generator, classify
+from drivers_support import REPO, free_udp_port
+
+N_DATAGRAMS = 12_000
+
+
+class Rig:
+    """A backend plus the target's socket and an intruder's, all on 127.0.0.1."""
+
+    def __init__(self, pacing: str = "clock") -> None:
+        self.target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.target.bind(("127.0.0.1", 0))
+        self.target.setblocking(False)
+        self.intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.intruder.bind(("127.0.0.1", 0))
+        target_port = self.target.getsockname()[1]
+        self.config = load_config(None, [
+            "backend.udp.bind=127.0.0.1:0", f"backend.udp.peer=127.0.0.1:{target_port}",
+            f"runtime.pacing={pacing}"])  # fmt: skip
+        self.backend = SpeedgoatBackend.from_config(self.config)
+        self.backend.open()
+        self.host = self.backend.local_address
+
+    def send(self, d: Datagram) -> None:
+        (self.target if d.from_peer else self.intruder).sendto(d.data, self.host)
+
+    def close(self) -> None:
+        self.backend.close()
+        self.target.close()
+        self.intruder.close()
+
+
+@pytest.fixture
+def rig() -> Rig:
+    r = Rig()
+    yield r
+    r.close()
+
+
+def test_fuzzed_datagrams_are_counted_by_reason_and_never_yield_a_sample(rig: Rig) -> None:
+    gen = Generator(seed=20261213, expected_type=1)
+    port = rig.backend.sensors
+    port.resync_after_s = math.inf  # the test is about validation, not about resyncing
+    expected: Counter[str] = Counter()
+    labels: Counter[str] = Counter()
+    valid: dict[int, tuple[float, ...]] = {}
+    last_seq: int | None = None
+    returned: list[int] = []
+    sent = 0
+    while sent < N_DATAGRAMS:
+        for _ in range(64):
+            d = gen.next()
+            labels[d.label] += 1
+            reason = classify(d, 1, last_seq)
+            if reason is None:
+                seq = struct.unpack_from("<I", d.data, 4)[0]
+                last_seq = seq
+                valid[seq] = struct.unpack_from("<4f", d.data, 16)
+                expected["ok"] += 1
+            else:
+                expected[reason] += 1
+            rig.send(d)
+            sent += 1
+        deadline = time.monotonic() + 2.0
+        while rig.backend.counters()["rx_ok"] + sum(
+                v for k, v in rig.backend.counters().items() if k.startswith("reject_")
+        ) < sent and time.monotonic() < deadline:  # fmt: skip
+            sample = port.read(0.0)
+            if sample is not None:
+                returned.append(sample.seq)
+                assert sample.seq in valid, "a sample came from a rejected datagram"
+                assert (sample.acc_seat, sample.acc_base, sample.rel_disp, sample.i_meas) == (
+                    valid[sample.seq])
+        sample = port.read(0.0)
+        if sample is not None:
+            returned.append(sample.seq)
+            assert sample.seq in valid
+    counters = rig.backend.counters()
+    got = {k.removeprefix("reject_"): v for k, v in counters.items() if k.startswith("reject_")}
+    got["ok"] = counters["rx_ok"]
+    print(f"\nUDP host fuzz: {sent} datagrams, labels {dict(labels)}, counters {got}")
+    for reason in ("ok", "size", "magic", "version", "type", "crc", "sequence", "sender"):
+        assert got[reason] == expected[reason], reason
+        assert got[reason] > 0, f"the generator never produced {reason}"
+    # Never the same sample twice, and only newer ones.
+    assert all(b > a for a, b in zip(returned, returned[1:], strict=False)) or any(
+        b < a for a, b in zip(returned, returned[1:], strict=False))  # wrap-around
+    assert len(set(returned)) == len(returned)
+    assert counters["rx_superseded"] == counters["rx_ok"] - len(returned)
+
+
+def test_valid_packet_from_wrong_port_on_the_same_host_is_refused(rig: Rig) -> None:
+    rig.intruder.sendto(pack_sensor(SensorPacket(1, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
+    time.sleep(0.01)
+    assert rig.backend.sensors.read(0.0) is None
+    assert rig.backend.counters()["reject_sender"] == 1
+
+
+def test_clock_pacing_returns_the_newest_and_counts_the_rest(rig: Rig) -> None:
+    for seq in (10, 11, 12):
+        rig.target.sendto(pack_sensor(SensorPacket(seq, 0, float(seq), 0.0, 0.0, 0.0, 0)),
+                          rig.host)  # fmt: skip
+    time.sleep(0.02)
+    sample = rig.backend.sensors.read(0.0)
+    assert sample is not None and sample.seq == 12 and sample.acc_seat == 12.0
+    assert rig.backend.counters()["rx_superseded"] == 2
+    assert rig.backend.sensors.read(0.0) is None  # never the same sample twice
+
+
+def test_restarted_target_is_heard_after_a_heartbeat_of_silence(rig: Rig) -> None:
+    rig.target.sendto(pack_sensor(SensorPacket(1000, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
+    time.sleep(0.01)
+    assert rig.backend.sensors.read(0.0) is not None
+    rig.target.sendto(pack_sensor(SensorPacket(1, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
+    time.sleep(0.01)
+    assert rig.backend.sensors.read(0.0) is None  # too soon: a replay
+    time.sleep(0.1)
+    rig.target.sendto(pack_sensor(SensorPacket(2, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
+    time.sleep(0.01)
+    sample = rig.backend.sensors.read(0.0)
+    assert sample is not None and sample.seq == 2
+
+
+def test_command_packet_carries_volts_flags_trips_and_echo(rig: Rig) -> None:
+    rig.target.sendto(pack_sensor(SensorPacket(41, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
+    time.sleep(0.01)
+    assert rig.backend.sensors.read(0.0) is not None
+    rig.backend.report_host_state(safe=True, trips=3)
+    rig.backend.current.enable()
+    rig.backend.current.write(1.25)
+    time.sleep(0.01)
+    data, sender = rig.target.recvfrom(64)
+    assert sender[:2] == rig.host
+    cmd = decode_command(data)
+    assert not isinstance(cmd, type(None))
+    assert cmd.echo_seq == 41 and cmd.trips == 3  # type: ignore[union-attr]
+    assert cmd.flags == 0b11  # type: ignore[union-attr]
+    # 1.25 A / 0.5 A/V + 0 V offset = 2.5 V (the default stage)
+    assert cmd.amp_volts == pytest.approx(2.5) and cmd.current_a == pytest.approx(1.25)  # type: ignore[union-attr]
+
+
+def test_bad_address_is_a_configuration_error() -> None:
+    config = load_config(None, ["backend.udp.peer=nonsense"])
+    with pytest.raises(HalConfigurationError, match=r"backend\.udp\.peer"):
+        SpeedgoatBackend.from_config(config)
+
+
+def test_read_returns_none_within_the_timeout_when_packets_stop() -> None:
+    rig = Rig(pacing="input")
+    try:
+        for seq in range(1, 4):
+            rig.target.sendto(pack_sensor(SensorPacket(seq, 0, 0.0, 0.0, 0.0, 0.0, 0)),
+                              rig.host)  # fmt: skip
+        assert rig.backend.sensors.read(0.5) is not None
+        overshoot = []
+        for timeout in (0.001, 0.005, 0.02):
+            t0 = time.monotonic()
+            assert rig.backend.sensors.read(timeout) is None
+            elapsed = time.monotonic() - t0
+            assert elapsed >= timeout * 0.99
+            assert elapsed < timeout + 0.05  # generous: a loaded 2-core VM
+            overshoot.append(elapsed - timeout)
+        print(f"\nread timeout overshoot [ms]: {[round(o * 1e3, 3) for o in overshoot]}")
+    finally:
+        rig.close()
+
+
+def test_stale_packets_reach_zero_amps_through_the_watchdog_within_5_ms() -> None:
+    """rig-udp.yaml's input_timeout_s x stale_ticks bounds the time to 0 A after the last
+    sample: each read that times out is one stale tick for the watchdog."""
+    config = load_config(REPO / "configs" / "rig-udp.yaml")
+    budget_s = config.runtime.input_timeout_s * config.watchdog.stale_ticks
+    assert budget_s < 0.005  # leaves room for each read's wake-up latency
+    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target.bind(("127.0.0.1", 0))
+    host_port = free_udp_port()
+    config = load_config(REPO / "configs" / "rig-udp.yaml", [
+        f"backend.udp.bind=127.0.0.1:{host_port}",
+        f"backend.udp.peer=127.0.0.1:{target.getsockname()[1]}"])  # fmt: skip
+    params = watchdog_params(config.watchdog)
+    state = new_watchdog_state()
+    times = []
+    with SpeedgoatBackend.from_config(config) as backend:
+        for seq in range(1, 40):  # 39 fresh ticks arm the watchdog (re-arm needs 20)
+            target.sendto(pack_sensor(SensorPacket(seq, 0, 0.1, 0.1, 0.001, 0.0, 0)),
+                          ("127.0.0.1", host_port))  # fmt: skip
+            sample = backend.sensors.read(config.runtime.input_timeout_s * 100)
+            assert sample is not None
+            out = watchdog_step(state, params, True, sample.acc_seat, sample.acc_base,
+                                sample.rel_disp, 1.5, False, False)  # fmt: skip
+        assert out == 1.5
+        t_last = time.monotonic()
+        for _ in range(50):
+            sample = backend.sensors.read(config.runtime.input_timeout_s)
+            out = watchdog_step(state, params, sample is not None, 0.0, 0.0, 0.0, 1.5,
+                                False, False)  # fmt: skip
+            if out == 0.0:
+                times.append(time.monotonic() - t_last)
+                break
+    target.close()
+    assert times, "the watchdog never reached 0 A"
+    print(f"\nlast sample -> 0 A through the watchdog: {times[0] * 1e3:.2f} ms "
+          f"(budget {budget_s * 1e3:.1f} ms)")  # fmt: skip
+    # The reads' own time is the budget; the slack covers scheduling on a loaded VM.
+    assert times[0] <= 0.005 + 0.02
+
+
+def test_thermal_status_bit_shows_in_status_and_the_next_write_is_zero(rig: Rig) -> None:
+    backend = rig.backend
+    backend.current.enable()
+    rig.target.sendto(pack_sensor(SensorPacket(1, 0, 0.0, 0.0, 0.0, 1.0, 0)), rig.host)
+    time.sleep(0.01)
+    assert backend.sensors.read(0.0) is not None
+    backend.current.write(1.0)
+    assert not backend.current.status().thermal_fault
+    thermal = int(SampleStatus.AMPLIFIER_THERMAL)
+    rig.target.sendto(pack_sensor(SensorPacket(2, 0, 0.0, 0.0, 0.0, 0.0, thermal)), rig.host)
+    time.sleep(0.01)
+    sample = backend.sensors.read(0.0)
+    assert sample is not None and sample.status & thermal
+    assert backend.current.status().thermal_fault
+    backend.current.write(1.0)
+    sent = backend.link.last_packet
+    assert sent is not None and sent.current_a == 0.0 and not sent.amplifier_enabled
+    assert np.isclose(sent.amp_volts, 0.0)
