@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -17,7 +18,7 @@ sys.path[:] = [p for p in sys.path if str(Path(p or ".").resolve()) != _HERE]
 if getattr(sys.modules.get("hal"), "__file__", "") is None:
     del sys.modules["hal"]
 
-from seatctl.calibration import (
+from seatctl.calibration import (  # noqa: E402 - after the sys.path fix above
     CalibrationResult,
     DaemonRunner,
     Score,
@@ -30,14 +31,14 @@ from seatctl.calibration import (
     set_tau_in_yaml,
     tau_grid,
 )
-from seatctl.config import default_config_path, load_config, with_overrides
-from seatctl.errors import ConfigError, UsageError
+from seatctl.config import Config, default_config_path, load_config, with_overrides  # noqa: E402
+from seatctl.errors import ConfigError, UsageError  # noqa: E402
 
 #: Short runs for the tests that check bookkeeping rather than the optimum.
-FAST = {"settle_s": 2.0, "measure_s": 4.0}
+FAST: dict[str, Any] = {"settle_s": 2.0, "measure_s": 4.0}
 
 
-def _sim_config(**overrides: object):  # noqa: ANN202 - test helper
+def _sim_config(**overrides: object) -> Config:
     return with_overrides(load_config(), {"runtime.clock": "virtual", **overrides})
 
 
@@ -166,7 +167,7 @@ def test_search_finds_the_optimum_to_the_tick_after_refinement(best_s: float) ->
     assert not result.at_edge
     # Two references, 11 coarse, then the 1 ms grid within 10 ms either side (minus repeats).
     assert len(runner.ran) == 2 + 11 + 18
-    taus = [t.tau_s for t in result.trials]
+    taus = [t.tau_s or 0.0 for t in result.trials]
     assert taus == sorted(taus)
     assert result.passive is not None and result.passive.score == pytest.approx(1.0)
     assert result.abc is not None and result.best is not None
@@ -195,7 +196,7 @@ def test_stopped_search_keeps_the_finished_runs_and_chooses_among_them() -> None
 
 
 def test_only_compensated_controllers_can_be_calibrated() -> None:
-    with pytest.raises(ConfigError, match="controller.name"):
+    with pytest.raises(ConfigError, match=r"controller\.name"):
         calibrate_delay(load_config(), [0.0], runner=SurfaceRunner(0.0), controller="abc")
 
 
@@ -203,9 +204,9 @@ def test_only_compensated_controllers_can_be_calibrated() -> None:
 
 
 @pytest.fixture(scope="module")
-def pool() -> SimulatorRunner:
+def pool() -> Iterator[SimulatorRunner]:
     with SimulatorRunner() as runner:
-        yield runner  # type: ignore[misc]
+        yield runner
 
 
 def _sweep(pool: SimulatorRunner, **overrides: object) -> CalibrationResult:
@@ -254,7 +255,7 @@ def test_chosen_tau_follows_the_plant_delay(pool: SimulatorRunner) -> None:
 def test_daemon_runs_reproduce_the_simulator_and_end_at_zero_amps() -> None:
     config = _sim_config()
     grid = [0.0, 0.02, 0.04]
-    kw = {"settle_s": 1.0, "measure_s": 2.0, "refine_step_s": 0.0}
+    kw: dict[str, Any] = {"settle_s": 1.0, "measure_s": 2.0, "refine_step_s": 0.0}
     with SimulatorRunner(workers=1) as sim:
         fast = calibrate_delay(config, grid, runner=sim, **kw)
     with DaemonRunner(pause_s=0.0, handle_signals=False) as daemon:
@@ -321,7 +322,7 @@ def test_packaged_config_changes_only_on_the_tau_line() -> None:
     old, new = changed[0]
     key, _, rest = old.partition(":")
     assert key == "  tau_c_s"
-    value, hash_, comment = rest.partition("#")
+    _value, hash_, comment = rest.partition("#")
     assert new.startswith("  tau_c_s: 0.043")
     if hash_:  # the comment survives, in its column
         assert new.endswith("#" + comment) and new.index("#") == old.index("#")
@@ -349,7 +350,7 @@ def test_key_is_added_to_a_controller_block_without_it() -> None:
     assert parsed["watchdog"] == {"i_max_a": 1.5}
 
 
-def test_controller_block_is_appended_to_a_minimal_file(tmp_path) -> None:  # noqa: ANN001
+def test_controller_block_is_appended_to_a_minimal_file(tmp_path: Path) -> None:
     for text in ("plant:\n  mass_kg: 80\n", "plant:\n  mass_kg: 80", "", "# empty\n"):
         edited = set_tau_in_yaml(text, 0.045)
         assert edited.startswith(text)
