@@ -32,7 +32,8 @@ Two compensators:
   grows as (w tau)^3. ``abcc`` therefore tracks the frequency of the relative motion,
   w = sqrt(<q''^2> / <q'^2>) (running mean squares), and backs the current off linearly
   to 0 A between ``backoff_start_hz`` and ``backoff_end_hz``: on high-frequency inputs a
-  late damper force does more harm than none (the 0 A seat isolates them best).
+  late damper force does more harm than none (the 0 A seat isolates them best). With
+  tau_c = 0 there is no delay to compensate and ``abcc`` is exactly ABC.
 """
 
 from __future__ import annotations
@@ -160,7 +161,7 @@ def backstepping_step(p: ControllerParams, compensator: int, state: NDArray[np.f
     current = inverse_current(f_zero - u / m.r_d, x_d, v_d, m.damper, p.i_max_a)
     if current < p.i_min_a:
         current = p.i_min_a
-    if compensator == COMP_PREDICTIVE:
+    if compensator == COMP_PREDICTIVE and p.tau_c_ticks > 0:
         current *= _backoff_gain(p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE])
 
     if compensator == COMP_PAPER and n_mem > 0:

@@ -1,0 +1,60 @@
+"""Controller laws: tracking, bounds, equivalences and finiteness (paper 3; DESIGN.md 5)."""
+
+import numpy as np
+import pytest
+
+from seatctl.config import CONTROLLERS, EXCITATIONS, load_config
+from seatctl.simulation import simulate_trace
+
+
+def test_abc_tracks_the_reference_where_a_damper_can() -> None:
+    # Ideal sensors, no actuator delay, the true mass, the paper's reference, and an
+    # input slow enough that the reference asks for motion a damper can produce.
+    config = load_config(None, [
+        "controller.name=abc", "plant.delay_s=0", "plant.current_lag_s=0",
+        "controller.mass_init_kg=60", "controller.eps10_hz=1.0", "excitation.name=harmonic",
+        "excitation.frequency_hz=0.5", "excitation.duration_s=20",
+    ])
+    trace = simulate_trace(config, ideal_sensors=True)
+    e1, x1r = trace.channel("e1")[5000:], trace.channel("x1r")[5000:]
+    assert np.sqrt(np.mean(e1**2)) < 0.5 * np.sqrt(np.mean(x1r**2))
+
+
+@pytest.mark.parametrize("name", ["abc", "abcc", "abcc-paper"])
+@pytest.mark.parametrize("excitation", ["em3", "bump", "harmonic"])
+def test_theta_hat_never_leaves_its_bounds(name: str, excitation: str) -> None:
+    config = load_config(None, [f"controller.name={name}", f"excitation.name={excitation}",
+                                "excitation.duration_s=10", "controller.r=1.0"])
+    theta = simulate_trace(config).channel("theta_hat")
+    assert theta.min() >= 1 / 110 - 1e-15
+    assert theta.max() <= 1 / 50 + 1e-15
+
+
+@pytest.mark.parametrize("variant", ["abcc", "abcc-paper"])
+def test_abcc_with_zero_window_is_abc(variant: str) -> None:
+    common = ["controller.tau_c_s=0", "excitation.duration_s=10"]
+    abc = simulate_trace(load_config(None, [*common, "controller.name=abc"]))
+    abcc = simulate_trace(load_config(None, [*common, f"controller.name={variant}"]))
+    assert np.array_equal(abc.channel("i_cmd"), abcc.channel("i_cmd"))
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.parametrize("excitation", EXCITATIONS)
+def test_no_controller_produces_nan_and_currents_stay_in_bounds(name: str,
+                                                                excitation: str) -> None:
+    config = load_config(None, [f"controller.name={name}", f"excitation.name={excitation}",
+                                "excitation.duration_s=6"])
+    trace = simulate_trace(config)
+    assert np.all(np.isfinite(trace.data))
+    current = trace.channel("i_cmd")
+    assert current.min() >= 0.0
+    assert current.max() <= 2.0
+    assert sum(trace.watchdog_trips.values()) == 0
+
+
+def test_skyhook_switches_on_when_seat_and_relative_velocity_agree() -> None:
+    config = load_config(None, ["controller.name=skyhook", "excitation.duration_s=5"])
+    trace = simulate_trace(config, ideal_sensors=True)
+    xd = trace.channel("rel_vel") + trace.channel("zd")
+    on = (xd * trace.channel("rel_vel")) > 0
+    assert np.array_equal(trace.channel("i_cmd") == 2.0, on)
