@@ -14,6 +14,9 @@ before or between rows are ignored), then one row per sample. Columns used:
 - ``t`` (s), uniformly spaced; without it the rate must be given (``--fs``).
 
 Other columns may hold anything; only the columns used must be numbers.
+
+HDF5 (``.h5``, ``.hdf5``): a ``seatctl run --record`` file, its channels used by the same
+names (see :func:`load_h5`).
 """
 
 from __future__ import annotations
@@ -285,6 +288,64 @@ def load_csv(
     )
 
 
-#: File suffix -> loader. A new format (HDF5 recordings from the recorder) is one more
-#: entry here, a function with the :data:`Loader` signature returning a Recording.
-LOADERS: dict[str, Loader] = {".csv": load_csv}
+#: Recording channel that says a tick had a new sample (1) or not (0, channels NaN).
+FRESH_CHANNEL = "fresh"
+
+
+def load_h5(path: Path, column: str | None, base_column: str | None, fs: float | None) -> Recording:
+    """Read a daemon recording (HDF5, :mod:`seatctl.runtime.recorder`).
+
+    The rate is the recording's ``period_s``. Only ticks that received a fresh sample are
+    used (``fresh`` = 1; the others carry NaN channels), exactly the samples the daemon
+    computes its own end-of-run metrics from; ticks lost to dropped blocks or to a kill
+    are simply absent. Parameters and errors as in :func:`load_recording`.
+    """
+    from seatctl.runtime.recorder import read_recording
+
+    rec = read_recording(path)
+    names = tuple(rec.channels)
+    seat_name = _seat_column(path, list(names), column)
+    if base_column is not None and base_column not in names:
+        raise _missing(path, base_column, list(names), "--base-column")
+    if base_column is None and DEFAULT_BASE_COLUMN in names and seat_name != DEFAULT_BASE_COLUMN:
+        base_column = DEFAULT_BASE_COLUMN
+    fs_rec = 1.0 / rec.period_s
+    if fs is not None and abs(fs - fs_rec) > UNIFORM_TOLERANCE * fs_rec:
+        raise InputFileError(
+            str(path), f"--fs {fs:g} Hz contradicts the recording's period ({fs_rec:.6g} Hz)"
+        )
+    keep = np.ones(len(rec), dtype=bool)
+    if FRESH_CHANNEL in rec.channels:
+        keep = rec.channels[FRESH_CHANNEL] == 1.0
+    if not keep.any():
+        raise InputFileError(str(path), "no tick of the recording received a sensor sample")
+
+    def channel(name: str) -> NDArray[np.float64]:
+        values = rec.channels[name][keep]
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise InputFileError(
+                str(path),
+                f"channel '{name}' is {values[bad[0]]} at row {int(np.flatnonzero(keep)[bad[0]])}"
+                " (metrics need finite samples)",
+            )
+        return np.ascontiguousarray(values)
+
+    current_name = next((name for name in CURRENT_COLUMNS if name in names), None)
+    return Recording(
+        path=str(path),
+        fs_hz=fs if fs is not None else fs_rec,
+        t0_s=float(rec.time_s[keep][0]),
+        acc_seat=channel(seat_name),
+        seat_column=seat_name,
+        acc_base=channel(base_column) if base_column else None,
+        base_column=base_column,
+        rel_disp=channel(REL_DISP_COLUMN) if REL_DISP_COLUMN in names else None,
+        current=channel(current_name) if current_name else None,
+        current_column=current_name,
+        columns=names,
+    )
+
+
+#: File suffix -> loader, each a function with the :data:`Loader` signature.
+LOADERS: dict[str, Loader] = {".csv": load_csv, ".h5": load_h5, ".hdf5": load_h5}

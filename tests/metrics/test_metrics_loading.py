@@ -52,10 +52,12 @@ def test_base_defaults_to_acc_base_only_when_present(tmp_path: Path) -> None:
 
 
 def test_other_suffixes_are_refused_with_the_supported_list(tmp_path: Path) -> None:
-    path = _write(tmp_path / "rec.h5", "not hdf5")
-    with pytest.raises(InputFileError, match=r"unsupported file type '\.h5' \(supported: \.csv\)"):
+    path = _write(tmp_path / "rec.mat", "not a recording")
+    with pytest.raises(
+        InputFileError, match=r"unsupported file type '\.mat' \(supported: \.csv, \.h5, \.hdf5\)"
+    ):
         load_recording(path)
-    assert set(LOADERS) == {".csv"}
+    assert set(LOADERS) == {".csv", ".h5", ".hdf5"}
 
 
 def test_unused_columns_may_hold_text(tmp_path: Path) -> None:
