@@ -118,6 +118,9 @@ def plant_step(state: NDArray[np.float64], history: NDArray[np.float64], tick: i
     n = p.substeps
     h = p.period_s / n
     q, qd, ia = state[Q], state[QD], state[IA]
+    # A delay of whole ticks (the usual case) switches the command only at tick edges.
+    whole = abs(p.delay_ticks - math.floor(p.delay_ticks + 0.5)) < 1e-9
+    u_tick = delayed_command(history, tick, 0.5, p)
     for j in range(n):
         f0 = j / n
         fm = (j + 0.5) / n
@@ -125,9 +128,12 @@ def plant_step(state: NDArray[np.float64], history: NDArray[np.float64], tick: i
         za = zdd_start + (zdd_end - zdd_start) * f0
         zm = zdd_start + (zdd_end - zdd_start) * fm
         zb = zdd_start + (zdd_end - zdd_start) * f1
-        ua = delayed_command(history, tick, f0, p)
-        um = delayed_command(history, tick, fm, p)
-        ub = delayed_command(history, tick, f1, p)
+        if whole:
+            ua = um = ub = u_tick
+        else:
+            ua = delayed_command(history, tick, f0, p)
+            um = delayed_command(history, tick, fm, p)
+            ub = delayed_command(history, tick, f1, p)
         k1q, k1v, k1i = _derivatives(q, qd, ia, za, ua, p)
         k2q, k2v, k2i = _derivatives(q + 0.5 * h * k1q, qd + 0.5 * h * k1v,
                                      ia + 0.5 * h * k1i, zm, um, p)

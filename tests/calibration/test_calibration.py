@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -11,14 +10,7 @@ from typing import Any
 import pytest
 import yaml
 
-# pytest puts this folder on sys.path for a top-level test module, and the (package-less)
-# tests/hal/ folder there would then shadow the installed `hal` as a namespace package.
-_HERE = str(Path(__file__).resolve().parent)
-sys.path[:] = [p for p in sys.path if str(Path(p or ".").resolve()) != _HERE]
-if getattr(sys.modules.get("hal"), "__file__", "") is None:
-    del sys.modules["hal"]
-
-from seatctl.calibration import (  # noqa: E402 - after the sys.path fix above
+from seatctl.calibration import (
     CalibrationResult,
     DaemonRunner,
     Score,
@@ -31,8 +23,8 @@ from seatctl.calibration import (  # noqa: E402 - after the sys.path fix above
     set_tau_in_yaml,
     tau_grid,
 )
-from seatctl.config import Config, default_config_path, load_config, with_overrides  # noqa: E402
-from seatctl.errors import ConfigError, UsageError  # noqa: E402
+from seatctl.config import Config, default_config_path, load_config, with_overrides
+from seatctl.errors import ConfigError, UsageError
 
 #: Short runs for the tests that check bookkeeping rather than the optimum.
 FAST: dict[str, Any] = {"settle_s": 2.0, "measure_s": 4.0}

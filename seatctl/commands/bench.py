@@ -1,0 +1,88 @@
+"""``seatctl bench``: simulation speed, controller tick time and the loop latency test."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict
+from typing import Any
+
+from seatctl.commands.common import add_config_options, config_from_args, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add the ``bench`` subcommand."""
+    p = sub.add_parser(
+        "bench", help="measure simulation speed, tick time and loop latency",
+        description="Medians of repeated runs on this machine. With --latency, the "
+        "LinuxCNC-style latency test: the 1 kHz loop alone, optionally under CPU load.",
+    )
+    add_config_options(p)
+    p.add_argument("--repeats", type=int, default=7, help="runs per speed figure (median)")
+    p.add_argument("--latency", action="store_true", help="run only the latency test")
+    p.add_argument("--latency-s", type=float, default=10.0, metavar="S",
+                   help="latency test duration (default 10 s)")
+    p.add_argument("--load", type=int, default=0, metavar="N",
+                   help="busy-loop processes beside the latency test")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``seatctl bench``."""
+    from seatctl.errors import UsageError
+
+    if args.repeats < 1:
+        raise UsageError("--repeats must be at least 1")
+    if not args.latency_s > 0:
+        raise UsageError("--latency-s must be positive")
+    if args.load < 0:
+        raise UsageError("--load must be 0 or more")
+    config = config_from_args(args)
+    payload: dict[str, Any] = {}
+    if args.latency:
+        from seatctl.runtime.latency import run_latency_test
+
+        rt = config.runtime
+        result = run_latency_test(args.latency_s, rt.period_s, rt.spin_s, args.load,
+                                  rt.rt_priority, rt.cpu)
+        payload["latency"] = result.as_dict()
+    else:
+        from seatctl.bench import closed_loop_speed, controller_tick_time, plant_speed
+
+        plant = plant_speed(config, repeats=args.repeats)
+        loop = closed_loop_speed(config, repeats=args.repeats)
+        tick = controller_tick_time(config)
+        payload["plant"] = {**asdict(plant), "realtime_factor": plant.realtime_factor}
+        payload["closed_loop"] = {**asdict(loop), "realtime_factor": loop.realtime_factor}
+        payload["controller_tick"] = asdict(tick)
+    if args.json:
+        print_json(payload)
+        return 0
+    print("seatctl bench (this machine; a shared VM is not a rig)")
+    if "latency" in payload:
+        lat = payload["latency"]
+        us = 1e6
+        print(f"latency test: {lat['ticks']} ticks at {lat['period_s'] * 1e3:g} ms, "
+              f"{lat['load_processes']} load processes, FIFO priority {lat['rt_priority']}")
+        print(f"  wake-up latency p50 {lat['wake_p50_s'] * us:.1f} us, p99 "
+              f"{lat['wake_p99_s'] * us:.1f} us, p99.9 {lat['wake_p999_s'] * us:.1f} us, "
+              f"max {lat['wake_max_s'] * us:.1f} us")
+        print(f"  overruns {lat['overruns']} (missed slots {lat['missed_slots']})")
+        edges = lat["histogram_edges_s"]
+        counts = lat["histogram_counts"]
+        low = 0.0
+        for edge, count in zip([*edges, float("inf")], counts, strict=True):
+            label = f"> {low * us:.0f} us" if edge == float("inf") else f"<= {edge * us:.0f} us"
+            print(f"    {label:>12}  {count}")
+            low = edge
+        if lat.get("refused"):
+            print("  refused: " + ", ".join(lat["refused"]))
+        return 0
+    for key in ("plant", "closed_loop"):
+        r = payload[key]
+        print(f"{r['what']}: {r['simulated_s']:g} s simulated in {r['median_wall_s'] * 1e3:.1f} ms "
+              f"(median of {r['repeats']}, min {r['min_wall_s'] * 1e3:.1f}, max "
+              f"{r['max_wall_s'] * 1e3:.1f}): {r['realtime_factor']:.0f}x real time")
+    t = payload["controller_tick"]
+    print(f"controller tick ({t['controller']}, as the daemon calls it): median "
+          f"{t['median_s'] * 1e6:.1f} us, p99 {t['p99_s'] * 1e6:.1f} us over {t['calls']} calls")
+    return 0
