@@ -18,6 +18,7 @@ import pytest
 from run_helpers import Daemon, child_env, json_payload, read_applied_log
 
 from drivers.sim import APPLIED_LOG_ENV
+from seatctl.commands.report import write_report
 from seatctl.runtime.loop import RECORD_CHANNELS
 from seatctl.runtime.recorder import read_recording
 
@@ -112,3 +113,9 @@ def test_kill_9_leaves_a_readable_recording_missing_at_most_a_second(
     )
     assert lost_s < 1.0
     assert covered_s > 0.5
+
+    # What was saved is reportable, and the report says the file was never closed.
+    report = write_report(record, tmp_path / "report")
+    assert report.complete is False
+    assert report.rows == len(recording)
+    assert "not closed" in report.markdown.read_text()
