@@ -8,16 +8,20 @@ Pacing (``runtime.pacing``):
 
 ``input``
     The target paces the loop. :meth:`UdpSensorPort.read` blocks on the socket for up to
-    ``timeout_s`` until a valid sensor packet arrives, then drains whatever else is
-    already queued without waiting.
+    ``timeout_s`` until a valid sensor packet arrives. Queued packets are returned in
+    order, one per read: the estimator integrates one sample per tick, and a skipped
+    sample is an integration error, while a host that fell behind by a tick or two
+    catches up within a few fast reads. Only a backlog beyond ``MAX_BACKLOG`` packets
+    (the host stalled) is dropped, oldest first, and counted as ``rx_superseded``.
 ``clock``
-    The host's timer paces the loop. ``read`` never blocks: it drains the socket.
+    The host's timer paces the loop. ``read`` never blocks: it drains the socket and
+    returns the newest valid packet; the older ones are dropped and counted as
+    ``rx_superseded``. On a timer the host has its own period, so an older sample only
+    describes a seat that no longer exists and answering it would delay every later
+    command by a tick.
 
-In both modes, when several valid packets are queued, the newest is returned and the
-older ones are dropped and counted as ``rx_superseded``: by the time the controller runs,
-an older sample describes a seat that no longer exists, and answering it would add a tick
-of delay to every later command. A non-zero ``rx_superseded`` on a rig means the host fell
-behind the target; the sequence numbers in the samples show by how much.
+A non-zero ``rx_superseded`` on a rig means the host fell behind the target; the
+sequence numbers in the samples show by how much.
 
 A sample is never returned twice, because a packet whose ``seq`` does not advance is
 rejected (``reject_sequence``). After ``resync_after_s`` of silence from the peer the next
@@ -33,6 +37,7 @@ import math
 import select
 import socket
 import time
+from collections import deque
 from typing import Any, Self
 
 import structlog
@@ -60,6 +65,9 @@ from hal import (
 from seatctl.config import I_MAX_HARD_LIMIT_A, Config
 
 _log = structlog.get_logger("drivers.speedgoat")
+
+#: Input pacing: queued samples beyond this many are dropped (oldest first) to catch up.
+MAX_BACKLOG = 3
 
 #: Silence after which either end accepts the other's sequence afresh (the heartbeat).
 RESYNC_AFTER_S = 0.050
@@ -115,6 +123,7 @@ class UdpSensorPort(SensorPort):
         self.last_seq: int | None = None
         self._last_rx_t = -math.inf
         self.resync_after_s = RESYNC_AFTER_S
+        self._pending: deque[SensorPacket] = deque()
 
     def _accept(self, data: bytes, sender: Any) -> SensorPacket | None:
         counters = self._backend.counts
@@ -138,14 +147,14 @@ class UdpSensorPort(SensorPort):
         counters["rx_ok"] += 1
         return result
 
-    def _drain(self, sock: socket.socket) -> SensorPacket | None:
-        newest: SensorPacket | None = None
+    def _drain(self, sock: socket.socket) -> None:
+        pending = self._pending
         counters = self._backend.counts
         while True:
             try:
                 data, sender = sock.recvfrom(_RECV_SIZE)
             except (BlockingIOError, InterruptedError):
-                return newest
+                return
             except OSError:
                 # ECONNREFUSED and friends: an ICMP error for an earlier send, reported on
                 # this socket; nothing to read, and the link may well be fine.
@@ -153,14 +162,28 @@ class UdpSensorPort(SensorPort):
                 continue
             packet = self._accept(data, sender)
             if packet is not None:
-                if newest is not None:
-                    counters["rx_superseded"] += 1
-                newest = packet
+                pending.append(packet)
+
+    def _take(self) -> SensorPacket | None:
+        pending = self._pending
+        if not pending:
+            return None
+        counters = self._backend.counts
+        if self._backend.pacing == "clock":
+            counters["rx_superseded"] += len(pending) - 1
+            packet = pending[-1]
+            pending.clear()
+            return packet
+        while len(pending) > MAX_BACKLOG:
+            pending.popleft()
+            counters["rx_superseded"] += 1
+        return pending.popleft()
 
     def read(self, timeout_s: float) -> Sample | None:
-        """The newest fresh sample, or None (see the module docstring for the pacing)."""
+        """The next fresh sample, or None (see the module docstring for the pacing)."""
         sock = self._backend.sock
-        packet = self._drain(sock)
+        self._drain(sock)
+        packet = self._take()
         if packet is None and self._backend.pacing == "input":
             deadline = time.monotonic() + timeout_s
             while packet is None:
@@ -169,7 +192,8 @@ class UdpSensorPort(SensorPort):
                     break
                 with contextlib.suppress(InterruptedError):
                     select.select([sock], [], [], remaining)
-                packet = self._drain(sock)
+                self._drain(sock)
+                packet = self._take()
         if packet is None:
             self._backend.counts["read_timeouts"] += 1
             return None

@@ -15,6 +15,10 @@ Log events (dicts, optionally written as JSON lines), all with ``t`` on
     ``disabled``, ``thermal``, ``no_command``).
 ``heartbeat_timeout``
     No command for ``heartbeat_timeout_s``: ``last_command_t``, ``silence_s``.
+
+The seat itself does not start moving until the first command has arrived (the platform
+waits for the controller, as on a rig), so a fake started long before its host still
+runs the case from its beginning.
 ``thermal``
     The thermal flag was set or cleared: ``active``.
 ``summary``
@@ -188,8 +192,13 @@ class FarEnd:
         self.cause = cause
         if current > self.max_applied_a:
             self.max_applied_a = current
-        self.seat.apply(current)
-        self.ticks += 1
+        # The platform waits for the host: until the first command the seat stays at
+        # power-up (tick 0, at rest), so the host's activation window lines up with the
+        # seat's rest window exactly as in the virtual-clock simulation, however long
+        # after the fake the host was started.
+        if self.last_command_t is not None:
+            self.seat.apply(current)
+            self.ticks += 1
         return current
 
     def measure(self) -> tuple[float, float, float, float]:

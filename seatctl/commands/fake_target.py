@@ -98,6 +98,14 @@ def run(args: argparse.Namespace) -> int:
             target.open()
         except (OSError, HalError) as exc:
             raise SeatctlError(f"fake-target cannot bind {bind[0]}:{bind[1]}: {exc}") from exc
+        rt = config.runtime
+        if rt.rt_priority or rt.cpu >= 0:
+            # The same knobs as the daemon: a target that misses its deadlines on a busy
+            # machine makes the host's loop look worse than it is.
+            from seatctl.runtime.log import get_logger
+            from seatctl.runtime.realtime import apply_realtime
+
+            apply_realtime(rt.rt_priority, rt.cpu, False, get_logger("seatctl.fake_target"))
         target.run(args.duration)
     finally:
         target.close()

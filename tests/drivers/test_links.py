@@ -139,8 +139,10 @@ def test_kill_9_of_the_host_drops_the_can_board_to_zero_within_50_ms() -> None:
     server.start()
     board.start()
     try:
-        t_kill = _kill_host(["backend.name=can", "backend.can.interface=socketcand",
-                             f"backend.can.channel={channel}", f"backend.can.port={server.port}"])  # fmt: skip
+        t_kill = _kill_host([
+            "backend.name=can", "backend.can.interface=socketcand",
+            f"backend.can.channel={channel}", f"backend.can.port={server.port}",
+        ])  # fmt: skip
         time.sleep(0.3)
     finally:
         board.stop()

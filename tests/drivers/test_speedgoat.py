@@ -10,14 +10,14 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from drivers_fuzz import Datagram, Generator, classify
+from drivers_support import REPO, free_udp_port
 
 from drivers.speedgoat import SpeedgoatBackend
 from drivers.speedgoat_protocol import SensorPacket, decode_command, pack_sensor
 from hal import HalConfigurationError, SampleStatus
 from seatctl.config import load_config
 from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
-from drivers_fuzz import Datagram, Generator, classify
-from drivers_support import REPO, free_udp_port
 
 N_DATAGRAMS = 12_000
 
@@ -62,6 +62,7 @@ def test_fuzzed_datagrams_are_counted_by_reason_and_never_yield_a_sample(rig: Ri
     expected: Counter[str] = Counter()
     labels: Counter[str] = Counter()
     valid: dict[int, tuple[float, ...]] = {}
+    sent_order: dict[int, int] = {}
     last_seq: int | None = None
     returned: list[int] = []
     sent = 0
@@ -74,6 +75,7 @@ def test_fuzzed_datagrams_are_counted_by_reason_and_never_yield_a_sample(rig: Ri
                 seq = struct.unpack_from("<I", d.data, 4)[0]
                 last_seq = seq
                 valid[seq] = struct.unpack_from("<4f", d.data, 16)
+                sent_order[seq] = len(sent_order)
                 expected["ok"] += 1
             else:
                 expected[reason] += 1
@@ -88,7 +90,8 @@ def test_fuzzed_datagrams_are_counted_by_reason_and_never_yield_a_sample(rig: Ri
                 returned.append(sample.seq)
                 assert sample.seq in valid, "a sample came from a rejected datagram"
                 assert (sample.acc_seat, sample.acc_base, sample.rel_disp, sample.i_meas) == (
-                    valid[sample.seq])
+                    valid[sample.seq]
+                )
         sample = port.read(0.0)
         if sample is not None:
             returned.append(sample.seq)
@@ -100,9 +103,9 @@ def test_fuzzed_datagrams_are_counted_by_reason_and_never_yield_a_sample(rig: Ri
     for reason in ("ok", "size", "magic", "version", "type", "crc", "sequence", "sender"):
         assert got[reason] == expected[reason], reason
         assert got[reason] > 0, f"the generator never produced {reason}"
-    # Never the same sample twice, and only newer ones.
-    assert all(b > a for a, b in zip(returned, returned[1:], strict=False)) or any(
-        b < a for a, b in zip(returned, returned[1:], strict=False))  # wrap-around
+    # Never the same sample twice, and only ever newer ones (in the order they were sent).
+    order = [sent_order[seq] for seq in returned]
+    assert order == sorted(order)
     assert len(set(returned)) == len(returned)
     assert counters["rx_superseded"] == counters["rx_ok"] - len(returned)
 
@@ -112,6 +115,21 @@ def test_valid_packet_from_wrong_port_on_the_same_host_is_refused(rig: Rig) -> N
     time.sleep(0.01)
     assert rig.backend.sensors.read(0.0) is None
     assert rig.backend.counters()["reject_sender"] == 1
+
+
+def test_input_pacing_catches_up_in_order_and_drops_only_a_long_backlog() -> None:
+    rig = Rig(pacing="input")
+    try:
+        for seq in range(1, 11):
+            rig.target.sendto(pack_sensor(SensorPacket(seq, 0, 0.0, 0.0, 0.0, 0.0, 0)),
+                              rig.host)  # fmt: skip
+        time.sleep(0.02)
+        got = [rig.backend.sensors.read(0.0) for _ in range(4)]
+        # 10 queued, MAX_BACKLOG 3: the 7 oldest go, the rest come out in order.
+        assert [s.seq for s in got if s is not None] == [8, 9, 10]
+        assert rig.backend.counters()["rx_superseded"] == 7
+    finally:
+        rig.close()
 
 
 def test_clock_pacing_returns_the_newest_and_counts_the_rest(rig: Rig) -> None:
@@ -169,7 +187,8 @@ def test_read_returns_none_within_the_timeout_when_packets_stop() -> None:
         for seq in range(1, 4):
             rig.target.sendto(pack_sensor(SensorPacket(seq, 0, 0.0, 0.0, 0.0, 0.0, 0)),
                               rig.host)  # fmt: skip
-        assert rig.backend.sensors.read(0.5) is not None
+        # Input pacing hands queued samples out in order, one per read.
+        assert [rig.backend.sensors.read(0.5).seq for _ in range(3)] == [1, 2, 3]  # type: ignore[union-attr]
         overshoot = []
         for timeout in (0.001, 0.005, 0.02):
             t0 = time.monotonic()

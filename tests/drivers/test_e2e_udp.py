@@ -1,0 +1,89 @@
+"""``seatctl fake-target`` + ``seatctl run --backend udp`` as two processes: 30 s of ABC-C
+on EM3 in closed loop over loopback UDP, against the virtual-clock run of the same case."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from drivers_support import PYTHON, REPO, free_udp_port
+
+RIG = REPO / "configs" / "rig-udp.yaml"
+METRICS = ("fw_rms", "vdv", "rms_rd", "seat", "i_mean")
+TOLERANCE = 0.05
+
+# The link is under test, not the VM's scheduler: both processes ask for SCHED_FIFO (a
+# refused privilege is logged and ignored), and the host waits up to 20 ms for each
+# packet, so a descheduled target costs a late tick rather than a stale-sensor trip.
+CASE = ["--set", "controller.name=abcc", "--set", "excitation.name=em3",
+        "--set", "excitation.duration_s=30", "--set", "runtime.rt_priority=20"]  # fmt: skip
+
+
+def _seatctl(*args: str) -> list[str]:
+    return [PYTHON, "-m", "seatctl.cli", *args]
+
+
+def _run_has_backend_option() -> bool:
+    out = subprocess.run(_seatctl("run", "--help"), cwd=REPO, capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    return out.returncode == 0 and "--backend" in out.stdout
+
+
+@pytest.mark.slow
+def test_closed_loop_over_udp_matches_the_virtual_clock_simulation(tmp_path: Path) -> None:
+    if not _run_has_backend_option():
+        pytest.skip("`seatctl run --backend` is not available in this checkout yet")
+    host_port, target_port = free_udp_port(), free_udp_port()
+    link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
+            "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
+    status = tmp_path / "fake.jsonl"
+    fake = subprocess.Popen(
+        _seatctl("fake-target", "--config", str(RIG), *CASE, *link, "--status-file", str(status),
+                 "--duration", "300"),
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (status.exists() and '"start"' in status.read_text()):
+            assert fake.poll() is None and time.monotonic() < deadline, "fake did not start"
+            time.sleep(0.05)
+        run = subprocess.run(
+            _seatctl("run", "--config", str(RIG), "--backend", "udp", *CASE, *link,
+                     "--set", "runtime.input_timeout_s=0.02", "--duration", "30", "--json"),
+            cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert run.returncode == 0, run.stderr[-3000:]
+    finally:
+        fake.send_signal(signal.SIGTERM)
+        try:
+            fake.wait(30)
+        except subprocess.TimeoutExpired:
+            fake.kill()
+            fake.wait()
+    sim = subprocess.run(
+        _seatctl("run", "--config", str(RIG), "--backend", "sim", "--clock", "virtual",
+                 "--pacing", "clock", *CASE, "--duration", "30", "--json"),
+        cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert sim.returncode == 0, sim.stderr[-3000:]
+    real, virtual = json.loads(run.stdout), json.loads(sim.stdout)
+    events = [json.loads(line) for line in status.read_text().splitlines()]
+    summary = events[-1]
+    assert summary["event"] == "summary" and summary["rejects"] == dict.fromkeys(
+        ("size", "magic", "version", "type", "crc", "sequence", "sender"), 0
+    )
+    # Far-end safety at the end of a normal stop: the daemon's deactivate reached the fake.
+    assert real["final_current_a"] == 0.0 and not real["amplifier_enabled_at_exit"]
+    assert any(e["event"] == "applied" and e["current_a"] == 0.0 and e["cause"] == "disabled"
+               for e in events)  # fmt: skip
+    errors = {k: (real[k] - virtual[k]) / virtual[k] for k in METRICS}
+    print("\nUDP closed loop vs virtual clock:")
+    for k in METRICS:
+        print(f"  {k:<8} udp {real[k]:.5g}  virtual {virtual[k]:.5g}  {errors[k] * 100:+.2f} %")
+    print(f"  host trips {real['watchdog_trips']}, counters {real['backend_counters']}")
+    print(
+        f"  fake skipped slots {summary['skipped_slots']}, max late {summary['max_late_s']:.4f} s"
+    )
+    for k in METRICS:
+        assert abs(errors[k]) <= TOLERANCE, f"{k}: {errors[k] * 100:+.2f} %"
