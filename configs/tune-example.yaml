@@ -1,12 +1,12 @@
 # Example tune: ABC-C gains against mean FW-RMS over ISO 7096 EM1-EM9 at 50/80/110 kg,
 # judged on held-out seeds and masses beside the defaults and the best constant current.
-# 27 training scenarios of 8 s; the budget below takes a few minutes on 2 cores.
+# 27 training scenarios of 20 s; the budget below takes a few minutes on 2 cores.
 #   seatctl tune configs/tune-example.yaml --out tune-results
 name: abcc-tune
 config: null                   # base config; null = the packaged paper.yaml
 controller: abcc
 set:
-  excitation.duration_s: 8.0
+  excitation.duration_s: 20.0   # long enough that gains fitted to one seed generalise
 gains:                         # searched; log: search the logarithm (scale-free gains)
   controller.k1: {low: 1.0, high: 200.0, log: true}
   controller.k2: {low: 1.0, high: 200.0, log: true}
@@ -16,7 +16,7 @@ gains:                         # searched; log: search the logarithm (scale-free
   controller.tau_c_s: {low: 0.0, high: 0.08}
 objective:                     # metric: weight
   fw_rms: 1.0
-normalise: true                # each scenario relative to the default gains
+normalise: false               # true: each scenario relative to the default gains
 train:
   axes:
     excitation: [em1, em2, em3, em4, em5, em6, em7, em8, em9]
@@ -30,7 +30,7 @@ heldout:                       # other seeds and masses
 passive_currents_a: {linspace: [0.0, 2.0, 9]}   # 0, 0.25, ... 2 A
 search:
   popsize: 4                   # x 6 gains = 24 candidates per generation
-  maxiter: 6
+  maxiter: 5
   seed: 1
   tol: 0.0
   polish: false

@@ -256,7 +256,7 @@ def dry_run(config: Config, overrides: Mapping[str, Any], where: str) -> Config:
     try:
         return with_overrides(config, dict(overrides))
     except ConfigError as exc:
-        raise SpecError(where, str(exc), exc.allowed) from exc
+        raise SpecError(where, str(exc)) from exc
 
 
 @dataclass(frozen=True, slots=True)
@@ -304,7 +304,8 @@ class ScenarioSet:
         for a in self.axes:
             values = a.draw(rng, self.samples) if a.is_random else list(a.values)
             for value in dict.fromkeys(values):
-                dry_run(config, {a.key: value}, f"{where}.{a.name}")
+                path = a.name if a.name in AXIS_KEYS else f"set.{a.name}"
+                dry_run(config, {a.key: value}, f"{where}.{path}")
         first = self.scenarios()[:1]
         if first:
             dry_run(config, first[0], where)
@@ -464,7 +465,7 @@ def _base_config(raw: Any, spec_dir: Path) -> tuple[Config, str | None]:
     try:
         return load_config(path), str(path)
     except ConfigError as exc:
-        raise SpecError("config", str(exc), exc.allowed) from exc
+        raise SpecError("config", str(exc)) from exc
 
 
 def _check_keys(raw: Mapping[str, Any], allowed: Sequence[str], where: str = "") -> None:
