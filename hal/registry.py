@@ -55,5 +55,7 @@ def backend_class(name: str) -> type[Backend]:
         raise HalConfigurationError(f"backend '{name}' cannot be loaded: {exc}") from exc
     cls = getattr(module, class_name, None)
     if not (isinstance(cls, type) and issubclass(cls, Backend)):
-        raise HalConfigurationError(f"backend '{name}' ({module_name}:{class_name}) is not a Backend")
+        raise HalConfigurationError(
+            f"backend '{name}' ({module_name}:{class_name}) is not a Backend"
+        )
     return cls

@@ -59,28 +59,47 @@ def _simulation_speed(config: Config, what: str, repeats: int) -> SpeedResult:
         start = time.perf_counter()
         simulate_trace(config, motion=motion)
         walls.append(time.perf_counter() - start)
-    return SpeedResult(what=what, simulated_s=config.excitation.duration_s, repeats=repeats,
-                       median_wall_s=statistics.median(walls), min_wall_s=min(walls),
-                       max_wall_s=max(walls))
+    return SpeedResult(
+        what=what,
+        simulated_s=config.excitation.duration_s,
+        repeats=repeats,
+        median_wall_s=statistics.median(walls),
+        min_wall_s=min(walls),
+        max_wall_s=max(walls),
+    )
 
 
 def plant_speed(config: Config, repeats: int = 7, duration_s: float = 60.0) -> SpeedResult:
     """The passive seat at 0 A on EM3: plant, sensors and a trivial controller."""
-    cfg = with_overrides(config, {"controller.name": "passive", "excitation.name": "em3",
-                                  "excitation.duration_s": duration_s})
+    cfg = with_overrides(
+        config,
+        {
+            "controller.name": "passive",
+            "excitation.name": "em3",
+            "excitation.duration_s": duration_s,
+        },
+    )
     return _simulation_speed(cfg, "plant (passive 0 A, EM3)", repeats)
 
 
-def closed_loop_speed(config: Config, repeats: int = 7, duration_s: float = 60.0,
-                      controller: str = "abcc") -> SpeedResult:
+def closed_loop_speed(
+    config: Config, repeats: int = 7, duration_s: float = 60.0, controller: str = "abcc"
+) -> SpeedResult:
     """The full closed loop (estimator, controller, watchdog, plant) on EM3."""
-    cfg = with_overrides(config, {"controller.name": controller, "excitation.name": "em3",
-                                  "excitation.duration_s": duration_s})
+    cfg = with_overrides(
+        config,
+        {
+            "controller.name": controller,
+            "excitation.name": "em3",
+            "excitation.duration_s": duration_s,
+        },
+    )
     return _simulation_speed(cfg, f"closed loop ({controller}, EM3)", repeats)
 
 
-def controller_tick_time(config: Config, calls: int = 20000,
-                         controller: str = "abcc") -> TickResult:
+def controller_tick_time(
+    config: Config, calls: int = 20000, controller: str = "abcc"
+) -> TickResult:
     """Time one control tick as the daemon's loop calls it (Python -> compiled kernel)."""
     cfg = with_overrides(config, {"controller.name": controller})
     period_s = cfg.runtime.period_s
@@ -93,13 +112,20 @@ def controller_tick_time(config: Config, calls: int = 20000,
     times = np.empty(calls)
     perf = time.perf_counter
     cp, cs, rec = ctrl.params, ctrl.state, ctrl.record
-    control_tick(ep, est_state, cp, cs, wp, wd_state, True, False, 0.0, 0.0, 0.0, False,
-                 False, est, rec)
+    control_tick(
+        ep, est_state, cp, cs, wp, wd_state, True, False, 0.0, 0.0, 0.0, False, False, est, rec
+    )
     for k in range(calls):
         a, b, c = float(samples[k, 0]), float(samples[k, 1]), float(samples[k, 2])
         start = perf()
-        control_tick(ep, est_state, cp, cs, wp, wd_state, True, False, a, b, c, False,
-                     False, est, rec)
+        control_tick(
+            ep, est_state, cp, cs, wp, wd_state, True, False, a, b, c, False, False, est, rec
+        )
         times[k] = perf() - start
-    return TickResult(controller=controller, calls=calls, median_s=float(np.median(times)),
-                      p99_s=float(np.percentile(times, 99)), max_s=float(times.max()))
+    return TickResult(
+        controller=controller,
+        calls=calls,
+        median_s=float(np.median(times)),
+        p99_s=float(np.percentile(times, 99)),
+        max_s=float(times.max()),
+    )

@@ -54,20 +54,32 @@ class ComparisonResult:
     config: Config
     notes: list[str] = field(default_factory=list)
 
-    def find(self, case: str, controller: str, mass_kg: float | None = None,
-             current_a: float | None = None) -> RunSummary:
+    def find(
+        self,
+        case: str,
+        controller: str,
+        mass_kg: float | None = None,
+        current_a: float | None = None,
+    ) -> RunSummary:
         """The run of ``controller`` on ``case`` (default mass; constant current if given)."""
         mass = self.config.plant.mass_kg if mass_kg is None else mass_kg
         for run in self.runs:
-            if (run.case == case and run.controller == controller and run.mass_kg == mass
-                    and run.current_a == current_a):
+            if (
+                run.case == case
+                and run.controller == controller
+                and run.mass_kg == mass
+                and run.current_a == current_a
+            ):
                 return run
         raise KeyError(f"no run {controller} on {case} at {mass} kg, current {current_a}")
 
     def constant_current_runs(self, case: str) -> list[RunSummary]:
         """The constant-current baseline runs of one case, by current."""
-        runs = [r for r in self.runs if r.case == case and r.current_a is not None
-                and r.mass_kg == self.config.plant.mass_kg]
+        runs = [
+            r
+            for r in self.runs
+            if r.case == case and r.current_a is not None and r.mass_kg == self.config.plant.mass_kg
+        ]
         return sorted(runs, key=lambda r: r.current_a or 0.0)
 
     def best_constant(self, case: str, metric: str = "fw_rms") -> RunSummary:
@@ -75,8 +87,15 @@ class ComparisonResult:
         return min(self.constant_current_runs(case), key=lambda r: r.metrics[metric])
 
 
-def _case_config(base: Config, excitation: str, duration_s: float, skip_s: float,
-                 controller: str, mass_kg: float, current_a: float | None) -> Config:
+def _case_config(
+    base: Config,
+    excitation: str,
+    duration_s: float,
+    skip_s: float,
+    controller: str,
+    mass_kg: float,
+    current_a: float | None,
+) -> Config:
     overrides: dict[str, Any] = {
         "excitation.name": excitation,
         "excitation.duration_s": duration_s,
@@ -96,19 +115,27 @@ def plan(config: Config, *, quick: bool = False) -> list[tuple[str, str, float, 
     cases = list(CASES) + ([] if quick else [c for c in EM_CLASSES if c != "em3"])
     for case in cases:
         runs += [(case, name, mass, None) for name in CONTROLLERS]
-        runs += [(case, "passive", mass, i) for i in CONSTANT_CURRENTS_A
-                 if i <= config.watchdog.i_max_a]
+        runs += [
+            (case, "passive", mass, i) for i in CONSTANT_CURRENTS_A if i <= config.watchdog.i_max_a
+        ]
     for case in CASES:
         for m in MASSES_KG:
             if m != mass:
-                runs += [(case, "passive", m, None), (case, "abcc", m, None),
-                         (case, "abc", m, None)]
+                runs += [
+                    (case, "passive", m, None),
+                    (case, "abcc", m, None),
+                    (case, "abc", m, None),
+                ]
     return runs
 
 
-def run_comparison(config: Config, *, quick: bool = False,
-                   progress: Callable[[int], None] | None = None,
-                   keep_traces: Sequence[str] = tuple(CASES)) -> ComparisonResult:
+def run_comparison(
+    config: Config,
+    *,
+    quick: bool = False,
+    progress: Callable[[int], None] | None = None,
+    keep_traces: Sequence[str] = tuple(CASES),
+) -> ComparisonResult:
     """Run every comparison case.
 
     Parameters
@@ -135,11 +162,17 @@ def run_comparison(config: Config, *, quick: bool = False,
         result = simulate(cfg)
         keep = case in keep_traces and mass == config.plant.mass_kg and current is None
         label = controller if current is None else f"{current:g} A"
-        summaries.append(RunSummary(
-            label=label, case=case, controller=controller, mass_kg=mass, current_a=current,
-            metrics={k: float(v) for k, v in result.metrics.to_dict().items()},
-            trace=result.trace if keep else None,
-        ))
+        summaries.append(
+            RunSummary(
+                label=label,
+                case=case,
+                controller=controller,
+                mass_kg=mass,
+                current_a=current,
+                metrics={k: float(v) for k, v in result.metrics.to_dict().items()},
+                trace=result.trace if keep else None,
+            )
+        )
         if progress is not None:
             progress(1)
     return ComparisonResult(runs=summaries, config=config)

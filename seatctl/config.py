@@ -181,18 +181,36 @@ class ControllerConfig:
 
     def validate(self, prefix: str) -> None:
         if not self.mass_min_kg < self.mass_max_kg:
-            raise ConfigError(f"{prefix}.mass_min_kg", "must be below mass_max_kg",
-                              f"< {self.mass_max_kg}")
+            raise ConfigError(
+                f"{prefix}.mass_min_kg", "must be below mass_max_kg", f"< {self.mass_max_kg}"
+            )
         if not self.backoff_start_hz < self.backoff_end_hz:
-            raise ConfigError(f"{prefix}.backoff_end_hz", "must be above backoff_start_hz",
-                              f"> {self.backoff_start_hz}")
+            raise ConfigError(
+                f"{prefix}.backoff_end_hz",
+                "must be above backoff_start_hz",
+                f"> {self.backoff_start_hz}",
+            )
         if not self.mass_min_kg <= self.mass_init_kg <= self.mass_max_kg:
-            raise ConfigError(f"{prefix}.mass_init_kg", "outside the mass bounds",
-                              f"{self.mass_min_kg} to {self.mass_max_kg}")
+            raise ConfigError(
+                f"{prefix}.mass_init_kg",
+                "outside the mass bounds",
+                f"{self.mass_min_kg} to {self.mass_max_kg}",
+            )
 
 
 EXCITATIONS = (
-    "harmonic", "sweep", "bump", "em1", "em2", "em3", "em4", "em5", "em6", "em7", "em8", "em9",
+    "harmonic",
+    "sweep",
+    "bump",
+    "em1",
+    "em2",
+    "em3",
+    "em4",
+    "em5",
+    "em6",
+    "em7",
+    "em8",
+    "em9",
 )
 
 
@@ -217,8 +235,9 @@ class ExcitationConfig:
             if len(self.name) <= len("file:"):
                 raise ConfigError(f"{prefix}.name", "file: needs a path", "file:PATH")
         elif self.name not in EXCITATIONS:
-            raise ConfigError(f"{prefix}.name", f"unknown excitation '{self.name}'",
-                              (*EXCITATIONS, "file:PATH"))
+            raise ConfigError(
+                f"{prefix}.name", f"unknown excitation '{self.name}'", (*EXCITATIONS, "file:PATH")
+            )
 
 
 @section
@@ -417,8 +436,9 @@ def build_section(cls: type[T], raw: Any, prefix: str) -> T:
     if raw is None:
         raw = {}
     if not isinstance(raw, Mapping):
-        raise ConfigError(prefix or "<top level>", f"expected a mapping, got {raw!r}",
-                          "a mapping of keys")
+        raise ConfigError(
+            prefix or "<top level>", f"expected a mapping, got {raw!r}", "a mapping of keys"
+        )
     hints = _resolved_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     for key in raw:
@@ -460,7 +480,7 @@ def apply_override(raw: dict[str, Any], path: list[str], value: Any) -> None:
     cls: type = Config
     node = raw
     for depth, part in enumerate(path):
-        fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        fields = {f.name: f for f in dataclasses.fields(cls)}
         dotted = ".".join(path[: depth + 1])
         if part not in fields:
             raise ConfigError(dotted, "unknown key", fields)
@@ -468,8 +488,9 @@ def apply_override(raw: dict[str, Any], path: list[str], value: Any) -> None:
         last = depth == len(path) - 1
         if last:
             if dataclasses.is_dataclass(kind):
-                raise ConfigError(dotted, "is a section, not a value",
-                                  [f.name for f in dataclasses.fields(kind)])  # type: ignore[arg-type]
+                raise ConfigError(
+                    dotted, "is a section, not a value", [f.name for f in dataclasses.fields(kind)]
+                )
             node[part] = value
             return
         if not dataclasses.is_dataclass(kind):
@@ -489,8 +510,9 @@ def read_yaml(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ConfigError("--config", f"cannot read {path}: {exc.strerror}",
-                          "a readable YAML file") from exc
+        raise ConfigError(
+            "--config", f"cannot read {path}: {exc.strerror}", "a readable YAML file"
+        ) from exc
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -553,4 +575,3 @@ def flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
         else:
             out[key] = value
     return out
-

@@ -71,7 +71,7 @@ def _configure_cache() -> None:
         target.mkdir(parents=True, exist_ok=True)
     except OSError:
         return  # numba falls back to __pycache__ beside the sources
-    numba.config.CACHE_DIR = str(target)
+    numba.config.CACHE_DIR = str(target)  # type: ignore[attr-defined]
 
 
 _configure_cache()

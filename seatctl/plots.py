@@ -8,17 +8,22 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from numpy.typing import NDArray
 
-from seatctl.metrics.comfort import spectrum  # noqa: E402
+from seatctl.metrics.comfort import spectrum
 
 Series = Mapping[str, NDArray[np.float64]]
 
 
-def time_histories(path: Path, t: NDArray[np.float64], runs: Mapping[str, Series],
-                   title: str, window_s: tuple[float, float] | None = None) -> Path:
+def time_histories(
+    path: Path,
+    t: NDArray[np.float64],
+    runs: Mapping[str, Series],
+    title: str,
+    window_s: tuple[float, float] | None = None,
+) -> Path:
     """Seat acceleration, relative displacement and command current per run, stacked
     (the paper's Figs. 12, 14, 15). ``runs`` maps a label to its channels
     ``acc_seat``, ``rel_disp`` [m], ``i_cmd`` and optionally ``acc_base``."""
@@ -47,8 +52,13 @@ def time_histories(path: Path, t: NDArray[np.float64], runs: Mapping[str, Series
     return path
 
 
-def acceleration_spectra(path: Path, fs_hz: float, runs: Mapping[str, NDArray[np.float64]],
-                         title: str, f_max_hz: float = 20.0) -> Path:
+def acceleration_spectra(
+    path: Path,
+    fs_hz: float,
+    runs: Mapping[str, NDArray[np.float64]],
+    title: str,
+    f_max_hz: float = 20.0,
+) -> Path:
     """Amplitude spectra of seat acceleration per run (the paper's Fig. 15e)."""
     fig, ax = plt.subplots(figsize=(9, 4.5))
     for label, acc in runs.items():
@@ -66,14 +76,15 @@ def acceleration_spectra(path: Path, fs_hz: float, runs: Mapping[str, NDArray[np
     return path
 
 
-def metric_bars(path: Path, labels: Sequence[str], metrics: Mapping[str, Sequence[float]],
-                title: str) -> Path:
+def metric_bars(
+    path: Path, labels: Sequence[str], metrics: Mapping[str, Sequence[float]], title: str
+) -> Path:
     """Grouped bar chart of metrics per controller (the paper's Fig. 16)."""
     names = list(metrics)
     fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 4))
     axes_list = np.atleast_1d(axes)
     for ax, name in zip(axes_list, names, strict=True):
-        ax.bar(range(len(labels)), metrics[name], color=plt.cm.tab10.colors[: len(labels)])
+        ax.bar(range(len(labels)), metrics[name], color=[f"C{i}" for i in range(len(labels))])
         ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
         ax.set_title(name)
         ax.grid(True, axis="y", alpha=0.3)

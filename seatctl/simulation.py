@@ -41,9 +41,9 @@ from seatctl.jit import kernel
 from seatctl.metrics.summary import Metrics, base_metrics, compute_metrics
 from seatctl.model.plant import (
     IA,
-    Q,
     QD,
     PlantParams,
+    Q,
     command_history_size,
     plant_params,
     plant_step,
@@ -60,11 +60,22 @@ from seatctl.runtime.watchdog import (
 
 #: Channels of a simulation trace, in column order.
 CHANNELS: tuple[str, ...] = (
-    "acc_seat", "acc_base", "rel_disp", "rel_vel", "z", "zd",
-    "acc_seat_meas", "acc_base_meas", "rel_disp_meas",
-    "i_cmd", "i_actual",
+    "acc_seat",
+    "acc_base",
+    "rel_disp",
+    "rel_vel",
+    "z",
+    "zd",
+    "acc_seat_meas",
+    "acc_base_meas",
+    "rel_disp_meas",
+    "i_cmd",
+    "i_actual",
     *RECORD_NAMES,
-    "est_x", "est_xd", "est_zd", "est_qd",
+    "est_x",
+    "est_xd",
+    "est_zd",
+    "est_qd",
 )
 _C = {name: i for i, name in enumerate(CHANNELS)}
 _REC0 = _C[RECORD_NAMES[0]]
@@ -76,12 +87,25 @@ def activation_ticks(config: Config) -> int:
 
 
 @kernel
-def _run(pp: PlantParams, sp: SensorParams, ep: EstimatorParams, cp: ControllerParams,
-         wp: WatchdogParams, z: NDArray[np.float64], zd: NDArray[np.float64],
-         zdd: NDArray[np.float64], noise: NDArray[np.float64], n_rest: int, ideal: bool,
-         plant: NDArray[np.float64], history: NDArray[np.float64],
-         est_state: NDArray[np.float64], ctrl_state: NDArray[np.float64],
-         wd_state: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+def _run(
+    pp: PlantParams,
+    sp: SensorParams,
+    ep: EstimatorParams,
+    cp: ControllerParams,
+    wp: WatchdogParams,
+    z: NDArray[np.float64],
+    zd: NDArray[np.float64],
+    zdd: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    n_rest: int,
+    ideal: bool,
+    plant: NDArray[np.float64],
+    history: NDArray[np.float64],
+    est_state: NDArray[np.float64],
+    ctrl_state: NDArray[np.float64],
+    wd_state: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
     meas = np.zeros(3)
     est = np.zeros(ESTIMATE_SIZE)
     rec = np.zeros(RECORD_SIZE)
@@ -97,8 +121,23 @@ def _run(pp: PlantParams, sp: SensorParams, ep: EstimatorParams, cp: ControllerP
         if ideal:
             ideal_estimate(plant[Q], plant[QD], z[k], zd[k], acc_seat, zdd[k], est)
         i_actual = plant[IA]
-        current = control_tick(ep, est_state, cp, ctrl_state, wp, wd_state, True, ideal,
-                               meas[0], meas[1], meas[2], False, False, est, rec)
+        current = control_tick(
+            ep,
+            est_state,
+            cp,
+            ctrl_state,
+            wp,
+            wd_state,
+            True,
+            ideal,
+            meas[0],
+            meas[1],
+            meas[2],
+            False,
+            False,
+            est,
+            rec,
+        )
         row = out[k]
         row[0] = acc_seat
         row[1] = zdd[k]
@@ -132,20 +171,21 @@ class SimulationTrace:
 
     def channel(self, name: str) -> NDArray[np.float64]:
         """One channel as a 1-D array view."""
-        return self.data[:, _C[name]]
+        return np.asarray(self.data[:, _C[name]], dtype=np.float64)
 
     @property
     def t(self) -> NDArray[np.float64]:
         """Tick times [s] from the start of the excitation."""
-        return np.arange(self.data.shape[0]) * self.period_s
+        return np.arange(self.data.shape[0], dtype=np.float64) * self.period_s
 
     def as_dict(self) -> dict[str, NDArray[np.float64]]:
         """Every channel by name (views, not copies)."""
         return {name: self.data[:, i] for i, name in enumerate(CHANNELS)}
 
 
-def simulate_trace(config: Config, *, ideal_sensors: bool = False,
-                   motion: BaseMotion | None = None) -> SimulationTrace:
+def simulate_trace(
+    config: Config, *, ideal_sensors: bool = False, motion: BaseMotion | None = None
+) -> SimulationTrace:
     """Run the closed loop over the whole excitation on the virtual clock.
 
     Parameters
@@ -177,13 +217,31 @@ def simulate_trace(config: Config, *, ideal_sensors: bool = False,
     controller_reset(cp, ctrl_state)
     wd_state = new_watchdog_state()
     out = np.zeros((n, len(CHANNELS)))
-    _run(pp, sensor_params(config.sensors), estimator_params(config.estimator, period_s), cp,
-         watchdog_params(config.watchdog), np.ascontiguousarray(motion.z),
-         np.ascontiguousarray(motion.zd), np.ascontiguousarray(motion.zdd), noise, n_rest,
-         ideal_sensors, plant, history, est_state, ctrl_state, wd_state, out)
+    _run(
+        pp,
+        sensor_params(config.sensors),
+        estimator_params(config.estimator, period_s),
+        cp,
+        watchdog_params(config.watchdog),
+        np.ascontiguousarray(motion.z),
+        np.ascontiguousarray(motion.zd),
+        np.ascontiguousarray(motion.zdd),
+        noise,
+        n_rest,
+        ideal_sensors,
+        plant,
+        history,
+        est_state,
+        ctrl_state,
+        wd_state,
+        out,
+    )
     return SimulationTrace(
-        period_s=period_s, data=out, controller=config.controller.name,
-        excitation=motion.name, watchdog_trips=trip_counts(wd_state),
+        period_s=period_s,
+        data=out,
+        controller=config.controller.name,
+        excitation=motion.name,
+        watchdog_trips=trip_counts(wd_state),
     )
 
 
@@ -204,17 +262,26 @@ def trace_metrics(trace: SimulationTrace, config: Config) -> tuple[Metrics, Metr
     """DESIGN.md 11 metrics of a trace (seat vs. base) and of its base motion alone."""
     fs = 1.0 / trace.period_s
     seat = compute_metrics(
-        trace.channel("acc_seat_meas"), fs, acc_base=trace.channel("acc_base_meas"),
-        rel_disp=trace.channel("rel_disp_meas"), current=trace.channel("i_cmd"),
-        skip_s=config.metrics.skip_s, mtvv_window_s=config.metrics.mtvv_window_s,
+        trace.channel("acc_seat_meas"),
+        fs,
+        acc_base=trace.channel("acc_base_meas"),
+        rel_disp=trace.channel("rel_disp_meas"),
+        current=trace.channel("i_cmd"),
+        skip_s=config.metrics.skip_s,
+        mtvv_window_s=config.metrics.mtvv_window_s,
     )
-    base = base_metrics(trace.channel("acc_base_meas"), fs, skip_s=config.metrics.skip_s,
-                        mtvv_window_s=config.metrics.mtvv_window_s)
+    base = base_metrics(
+        trace.channel("acc_base_meas"),
+        fs,
+        skip_s=config.metrics.skip_s,
+        mtvv_window_s=config.metrics.mtvv_window_s,
+    )
     return seat, base
 
 
-def simulate(config: Config, *, ideal_sensors: bool = False,
-             motion: BaseMotion | None = None) -> SimulationResult:
+def simulate(
+    config: Config, *, ideal_sensors: bool = False, motion: BaseMotion | None = None
+) -> SimulationResult:
     """Simulate the configured case and compute its metrics (``seatctl simulate``).
 
     Parameters

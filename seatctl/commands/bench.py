@@ -9,20 +9,31 @@ from typing import Any
 from seatctl.commands.common import add_config_options, config_from_args, print_json
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: Any) -> None:
     """Add the ``bench`` subcommand."""
     p = sub.add_parser(
-        "bench", help="measure simulation speed, tick time and loop latency",
+        "bench",
+        help="measure simulation speed, tick time and loop latency",
         description="Medians of repeated runs on this machine. With --latency, the "
         "LinuxCNC-style latency test: the 1 kHz loop alone, optionally under CPU load.",
     )
     add_config_options(p)
     p.add_argument("--repeats", type=int, default=7, help="runs per speed figure (median)")
     p.add_argument("--latency", action="store_true", help="run only the latency test")
-    p.add_argument("--latency-s", type=float, default=10.0, metavar="S",
-                   help="latency test duration (default 10 s)")
-    p.add_argument("--load", type=int, default=0, metavar="N",
-                   help="busy-loop processes beside the latency test")
+    p.add_argument(
+        "--latency-s",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="latency test duration (default 10 s)",
+    )
+    p.add_argument(
+        "--load",
+        type=int,
+        default=0,
+        metavar="N",
+        help="busy-loop processes beside the latency test",
+    )
     p.set_defaults(handler=run)
 
 
@@ -42,8 +53,9 @@ def run(args: argparse.Namespace) -> int:
         from seatctl.runtime.latency import run_latency_test
 
         rt = config.runtime
-        result = run_latency_test(args.latency_s, rt.period_s, rt.spin_s, args.load,
-                                  rt.rt_priority, rt.cpu)
+        result = run_latency_test(
+            args.latency_s, rt.period_s, rt.spin_s, args.load, rt.rt_priority, rt.cpu
+        )
         payload["latency"] = result.as_dict()
     else:
         from seatctl.bench import closed_loop_speed, controller_tick_time, plant_speed
@@ -61,11 +73,15 @@ def run(args: argparse.Namespace) -> int:
     if "latency" in payload:
         lat = payload["latency"]
         us = 1e6
-        print(f"latency test: {lat['ticks']} ticks at {lat['period_s'] * 1e3:g} ms, "
-              f"{lat['load_processes']} load processes, FIFO priority {lat['rt_priority']}")
-        print(f"  wake-up latency p50 {lat['wake_p50_s'] * us:.1f} us, p99 "
-              f"{lat['wake_p99_s'] * us:.1f} us, p99.9 {lat['wake_p999_s'] * us:.1f} us, "
-              f"max {lat['wake_max_s'] * us:.1f} us")
+        print(
+            f"latency test: {lat['ticks']} ticks at {lat['period_s'] * 1e3:g} ms, "
+            f"{lat['load_processes']} load processes, FIFO priority {lat['rt_priority']}"
+        )
+        print(
+            f"  wake-up latency p50 {lat['wake_p50_s'] * us:.1f} us, p99 "
+            f"{lat['wake_p99_s'] * us:.1f} us, p99.9 {lat['wake_p999_s'] * us:.1f} us, "
+            f"max {lat['wake_max_s'] * us:.1f} us"
+        )
         print(f"  overruns {lat['overruns']} (missed slots {lat['missed_slots']})")
         edges = lat["histogram_edges_s"]
         counts = lat["histogram_counts"]
@@ -79,10 +95,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     for key in ("plant", "closed_loop"):
         r = payload[key]
-        print(f"{r['what']}: {r['simulated_s']:g} s simulated in {r['median_wall_s'] * 1e3:.1f} ms "
-              f"(median of {r['repeats']}, min {r['min_wall_s'] * 1e3:.1f}, max "
-              f"{r['max_wall_s'] * 1e3:.1f}): {r['realtime_factor']:.0f}x real time")
+        print(
+            f"{r['what']}: {r['simulated_s']:g} s simulated in {r['median_wall_s'] * 1e3:.1f} ms "
+            f"(median of {r['repeats']}, min {r['min_wall_s'] * 1e3:.1f}, max "
+            f"{r['max_wall_s'] * 1e3:.1f}): {r['realtime_factor']:.0f}x real time"
+        )
     t = payload["controller_tick"]
-    print(f"controller tick ({t['controller']}, as the daemon calls it): median "
-          f"{t['median_s'] * 1e6:.1f} us, p99 {t['p99_s'] * 1e6:.1f} us over {t['calls']} calls")
+    print(
+        f"controller tick ({t['controller']}, as the daemon calls it): median "
+        f"{t['median_s'] * 1e6:.1f} us, p99 {t['p99_s'] * 1e6:.1f} us over {t['calls']} calls"
+    )
     return 0

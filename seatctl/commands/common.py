@@ -15,11 +15,17 @@ from seatctl.config import Config, load_config
 def add_config_options(parser: argparse.ArgumentParser, *, json_flag: bool = True) -> None:
     """Add ``--config``, ``--set`` and (optionally) ``--json`` to a subcommand."""
     parser.add_argument(
-        "--config", metavar="FILE", default=None,
+        "--config",
+        metavar="FILE",
+        default=None,
         help="YAML config (default: the packaged configs/paper.yaml)",
     )
     parser.add_argument(
-        "--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        dest="overrides",
         help="override a config key (dotted path), may repeat",
     )
     if json_flag:

@@ -11,19 +11,27 @@ from seatctl.commands.common import add_config_options, config_from_args, print_
 from seatctl.errors import UsageError
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: Any) -> None:
     """Add the ``compare`` subcommand."""
     p = sub.add_parser(
-        "compare", help="compare the controllers against the paper and constant currents",
+        "compare",
+        help="compare the controllers against the paper and constant currents",
         description="Simulate passive, skyhook, ABC, ABC-C (ours and the paper's) under the "
         "paper's harmonic, bump and EM3 cases, the mass sweep and every EM class, beside "
         "the passive seat at constant currents; write a Markdown report with plots.",
     )
     add_config_options(p)
-    p.add_argument("--out", metavar="DIR", default="compare-report",
-                   help="folder for report.md and the PNG figures (default: compare-report)")
-    p.add_argument("--quick", action="store_true",
-                   help="only the paper's three cases and the mass sweep (no other EM classes)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default="compare-report",
+        help="folder for report.md and the PNG figures (default: compare-report)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the paper's three cases and the mass sweep (no other EM classes)",
+    )
     p.add_argument("--no-plots", action="store_true", help="write the report without figures")
     p.set_defaults(handler=run)
 
@@ -47,8 +55,16 @@ def run(args: argparse.Namespace) -> int:
         payload: dict[str, Any] = {
             "report": str(report),
             "claims": [{"claim": c, "paper": p, "here": h, "holds": ok} for c, p, h, ok in rows],
-            "runs": [{"case": r.case, "controller": r.controller, "mass_kg": r.mass_kg,
-                      "current_a": r.current_a, **r.metrics} for r in result.runs],
+            "runs": [
+                {
+                    "case": r.case,
+                    "controller": r.controller,
+                    "mass_kg": r.mass_kg,
+                    "current_a": r.current_a,
+                    **r.metrics,
+                }
+                for r in result.runs
+            ],
         }
         print_json(payload)
     else:

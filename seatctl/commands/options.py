@@ -14,17 +14,26 @@ from seatctl.config import CONTROLLERS
 def add_case_options(parser: argparse.ArgumentParser, *, controller: bool = True) -> None:
     """Add ``--controller --excitation --duration --mass --seed --current``."""
     if controller:
-        parser.add_argument("--controller", choices=CONTROLLERS,
-                            help="controller (config key controller.name)")
-    parser.add_argument("--excitation", metavar="NAME",
-                        help="harmonic, sweep, bump, em1..em9 or file:PATH (excitation.name)")
-    parser.add_argument("--duration", type=float, metavar="S",
-                        help="seconds of excitation (excitation.duration_s)")
+        parser.add_argument(
+            "--controller", choices=CONTROLLERS, help="controller (config key controller.name)"
+        )
+    parser.add_argument(
+        "--excitation",
+        metavar="NAME",
+        help="harmonic, sweep, bump, em1..em9 or file:PATH (excitation.name)",
+    )
+    parser.add_argument(
+        "--duration", type=float, metavar="S", help="seconds of excitation (excitation.duration_s)"
+    )
     parser.add_argument("--mass", type=float, metavar="KG", help="seated mass (plant.mass_kg)")
     parser.add_argument("--seed", type=int, help="random seed (excitation.seed)")
-    parser.add_argument("--current", type=float, metavar="A",
-                        help="constant current of the passive seat "
-                        "(controller.passive_current_a; implies --controller passive)")
+    parser.add_argument(
+        "--current",
+        type=float,
+        metavar="A",
+        help="constant current of the passive seat "
+        "(controller.passive_current_a; implies --controller passive)",
+    )
 
 
 def case_overrides(args: argparse.Namespace) -> list[str]:

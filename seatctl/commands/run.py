@@ -10,24 +10,33 @@ from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.errors import UsageError
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: Any) -> None:
     """Add the ``run`` subcommand."""
     p = sub.add_parser(
-        "run", help="run the 1 kHz controller daemon",
+        "run",
+        help="run the 1 kHz controller daemon",
         description="Run the controller on a backend until --duration ends or SIGTERM/SIGINT "
         "arrives, then stop safely (0 A, amplifier disabled) and print a summary.",
     )
     add_config_options(p)
-    p.add_argument("--backend", metavar="NAME",
-                   help="HAL backend: sim, udp, can, serial or a plugin (backend.name)")
+    p.add_argument(
+        "--backend",
+        metavar="NAME",
+        help="HAL backend: sim, udp, can, serial or a plugin (backend.name)",
+    )
     add_case_options(p)
     p.add_argument("--record", metavar="FILE.h5", help="record every tick into an HDF5 file")
-    p.add_argument("--clock", choices=("real", "virtual"),
-                   help="real time, or as fast as possible (runtime.clock)")
-    p.add_argument("--pacing", choices=("clock", "input"),
-                   help="wake on the timer or on each sensor packet (runtime.pacing)")
-    p.add_argument("--log-level", default="info",
-                   choices=("debug", "info", "warning", "error"))
+    p.add_argument(
+        "--clock",
+        choices=("real", "virtual"),
+        help="real time, or as fast as possible (runtime.clock)",
+    )
+    p.add_argument(
+        "--pacing",
+        choices=("clock", "input"),
+        help="wake on the timer or on each sensor packet (runtime.pacing)",
+    )
+    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     p.set_defaults(handler=run)
 
 
@@ -52,8 +61,9 @@ def run(args: argparse.Namespace) -> int:
     if config.backend.name not in available_backends():
         from seatctl.errors import ConfigError
 
-        raise ConfigError("backend.name", f"unknown backend '{config.backend.name}'",
-                          available_backends())
+        raise ConfigError(
+            "backend.name", f"unknown backend '{config.backend.name}'", available_backends()
+        )
     if config.backend.name == "sim" and config.runtime.pacing == "input":
         raise UsageError("the sim backend has no packets to pace on: use --pacing clock")
     configure_logging(args.log_level)
@@ -62,23 +72,25 @@ def run(args: argparse.Namespace) -> int:
         duration = config.excitation.duration_s  # a virtual run must end by itself
     result = run_daemon(config, duration_s=duration, record=args.record)
     payload: dict[str, Any] = dict(result.metrics)
-    payload.update({
-        "ticks": result.ticks,
-        "stopped_by": result.stopped_by,
-        "backend": config.backend.name,
-        "controller": config.controller.name,
-        "clock": config.runtime.clock,
-        "timing": result.timing,
-        "watchdog_trips": result.watchdog_trips,
-        "backend_counters": result.backend_counters,
-        "refused_privileges": result.refused_privileges,
-        "final_current_a": result.final_current_a,
-        "amplifier_enabled_at_exit": result.amplifier_enabled_at_exit,
-        "startup_s": result.startup_s,
-        "activated_monotonic_s": result.activated_monotonic_s,
-        "first_tick_monotonic_s": result.first_tick_monotonic_s,
-        "record": result.record_path,
-    })
+    payload.update(
+        {
+            "ticks": result.ticks,
+            "stopped_by": result.stopped_by,
+            "backend": config.backend.name,
+            "controller": config.controller.name,
+            "clock": config.runtime.clock,
+            "timing": result.timing,
+            "watchdog_trips": result.watchdog_trips,
+            "backend_counters": result.backend_counters,
+            "refused_privileges": result.refused_privileges,
+            "final_current_a": result.final_current_a,
+            "amplifier_enabled_at_exit": result.amplifier_enabled_at_exit,
+            "startup_s": result.startup_s,
+            "activated_monotonic_s": result.activated_monotonic_s,
+            "first_tick_monotonic_s": result.first_tick_monotonic_s,
+            "record": result.record_path,
+        }
+    )
     if args.json:
         print_json(payload)
     else:
@@ -87,14 +99,26 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(payload: dict[str, Any]) -> None:
-    print(f"seatctl run: {payload['controller']} on {payload['backend']} "
-          f"({payload['clock']} clock), {payload['ticks']} ticks, stopped by "
-          f"{payload['stopped_by']}, final current {payload['final_current_a']:.3f} A, "
-          f"amplifier {'enabled' if payload['amplifier_enabled_at_exit'] else 'disabled'}")
+    print(
+        f"seatctl run: {payload['controller']} on {payload['backend']} "
+        f"({payload['clock']} clock), {payload['ticks']} ticks, stopped by "
+        f"{payload['stopped_by']}, final current {payload['final_current_a']:.3f} A, "
+        f"amplifier {'enabled' if payload['amplifier_enabled_at_exit'] else 'disabled'}"
+    )
     if payload["startup_s"] == payload["startup_s"]:  # NaN when no tick ran
         print(f"start-up: {payload['startup_s']:.2f} s from process start to the first tick")
-    keys = ("fw_rms", "vdv", "mtvv", "crest", "rms_rd", "acc_pp", "rd_pp", "acc_peak", "seat",
-            "i_mean")
+    keys = (
+        "fw_rms",
+        "vdv",
+        "mtvv",
+        "crest",
+        "rms_rd",
+        "acc_pp",
+        "rd_pp",
+        "acc_peak",
+        "seat",
+        "i_mean",
+    )
     metrics = {k: payload[k] for k in keys if k in payload}
     if metrics:
         print_table(metrics, "metrics:")
@@ -102,8 +126,10 @@ def _print_summary(payload: dict[str, Any]) -> None:
     us = 1e6
     print("timing (this machine):")
     for what in ("wake", "compute"):
-        print(f"  {what:<8} p50 {t[f'{what}_p50_s'] * us:8.1f} us  p99 {t[f'{what}_p99_s'] * us:8.1f}"
-              f" us  p99.9 {t[f'{what}_p999_s'] * us:8.1f} us  max {t[f'{what}_max_s'] * us:8.1f} us")
+        print(
+            f"  {what:<8} p50 {t[f'{what}_p50_s'] * us:8.1f} us  p99 {t[f'{what}_p99_s'] * us:8.1f}"
+            f" us  p99.9 {t[f'{what}_p999_s'] * us:8.1f} us  max {t[f'{what}_max_s'] * us:8.1f} us"
+        )
     print(f"  overruns {t['overruns']} (missed slots {t['missed_slots']})")
     trips = payload["watchdog_trips"]
     print("watchdog trips: " + ", ".join(f"{k} {v}" for k, v in trips.items()))

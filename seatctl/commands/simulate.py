@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 from pathlib import Path
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
@@ -11,15 +12,21 @@ from seatctl.errors import UsageError
 from seatctl.metrics.summary import METRIC_KEYS
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: Any) -> None:
     """Add the ``simulate`` subcommand."""
-    p = sub.add_parser("simulate", help="simulate one case on the virtual clock",
-                       description="Run one controller on the simulated seat as fast as the "
-                       "machine allows and print the ISO 2631-1 metrics.")
+    p = sub.add_parser(
+        "simulate",
+        help="simulate one case on the virtual clock",
+        description="Run one controller on the simulated seat as fast as the "
+        "machine allows and print the ISO 2631-1 metrics.",
+    )
     add_config_options(p)
     add_case_options(p)
-    p.add_argument("--ideal-sensors", action="store_true",
-                   help="give the controller the true state (analysis only)")
+    p.add_argument(
+        "--ideal-sensors",
+        action="store_true",
+        help="give the controller the true state (analysis only)",
+    )
     p.add_argument("--plot", metavar="DIR", help="write PNG figures into DIR")
     p.set_defaults(handler=run)
 
@@ -34,29 +41,35 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--plot {plot_dir}: exists and is not a directory")
     result = simulate(config, ideal_sensors=args.ideal_sensors)
     seat = result.metrics.to_dict()
-    payload = {key: seat[key] for key in METRIC_KEYS}
-    payload.update({
-        "controller": config.controller.name,
-        "excitation": result.trace.excitation,
-        "mass_kg": config.plant.mass_kg,
-        "duration_s": result.trace.data.shape[0] * result.trace.period_s,
-        "window_start_s": seat["window_start_s"],
-        "window_end_s": seat["window_end_s"],
-        "dominant_hz": seat["dominant_hz"],
-        "dominant_amp": seat["dominant_amp"],
-        "ideal_sensors": bool(args.ideal_sensors),
-        "watchdog_trips": result.trace.watchdog_trips,
-        "base": {key: result.base.to_dict()[key]
-                 for key in ("fw_rms", "vdv", "mtvv", "crest", "acc_pp", "acc_peak")},
-    })
+    payload: dict[str, Any] = {key: seat[key] for key in METRIC_KEYS}
+    payload.update(
+        {
+            "controller": config.controller.name,
+            "excitation": result.trace.excitation,
+            "mass_kg": config.plant.mass_kg,
+            "duration_s": result.trace.data.shape[0] * result.trace.period_s,
+            "window_start_s": seat["window_start_s"],
+            "window_end_s": seat["window_end_s"],
+            "dominant_hz": seat["dominant_hz"],
+            "dominant_amp": seat["dominant_amp"],
+            "ideal_sensors": bool(args.ideal_sensors),
+            "watchdog_trips": result.trace.watchdog_trips,
+            "base": {
+                key: result.base.to_dict()[key]
+                for key in ("fw_rms", "vdv", "mtvv", "crest", "acc_pp", "acc_peak")
+            },
+        }
+    )
     if plot_dir is not None:
         payload["plots"] = [str(p) for p in write_plots(result, plot_dir)]
     if args.json:
         print_json(payload)
     else:
-        print(f"{config.controller.name} on {result.trace.excitation}, "
-              f"{config.plant.mass_kg:g} kg, window {seat['window_start_s']:g}-"
-              f"{seat['window_end_s']:g} s")
+        print(
+            f"{config.controller.name} on {result.trace.excitation}, "
+            f"{config.plant.mass_kg:g} kg, window {seat['window_start_s']:g}-"
+            f"{seat['window_end_s']:g} s"
+        )
         print_table({k: payload[k] for k in METRIC_KEYS}, "seat:")
         print_table(payload["base"], "base (excitation):")
         for path in payload.get("plots", []):
@@ -73,14 +86,25 @@ def write_plots(result: object, plot_dir: Path) -> list[Path]:
     plot_dir.mkdir(parents=True, exist_ok=True)
     tr = result.trace
     fs = 1.0 / tr.period_s
-    channels = {"acc_seat": tr.channel("acc_seat"), "acc_base": tr.channel("acc_base"),
-                "rel_disp": tr.channel("rel_disp"), "i_cmd": tr.channel("i_cmd")}
+    channels = {
+        "acc_seat": tr.channel("acc_seat"),
+        "acc_base": tr.channel("acc_base"),
+        "rel_disp": tr.channel("rel_disp"),
+        "i_cmd": tr.channel("i_cmd"),
+    }
     label = f"{tr.controller}"
     stem = f"{tr.controller}-{tr.excitation}".replace(":", "_").replace("/", "_")
     return [
-        plots.time_histories(plot_dir / f"{stem}-time.png", tr.t, {label: channels},
-                             f"{tr.controller} on {tr.excitation}"),
-        plots.acceleration_spectra(plot_dir / f"{stem}-spectrum.png", fs,
-                                   {"base": channels["acc_base"], label: channels["acc_seat"]},
-                                   f"seat acceleration spectrum, {tr.excitation}"),
+        plots.time_histories(
+            plot_dir / f"{stem}-time.png",
+            tr.t,
+            {label: channels},
+            f"{tr.controller} on {tr.excitation}",
+        ),
+        plots.acceleration_spectra(
+            plot_dir / f"{stem}-spectrum.png",
+            fs,
+            {"base": channels["acc_base"], label: channels["acc_seat"]},
+            f"seat acceleration spectrum, {tr.excitation}",
+        ),
     ]

@@ -54,7 +54,6 @@ from seatctl.control.estimator import (
     EST_ZD,
 )
 from seatctl.control.params import (
-    COMP_NONE,
     COMP_PAPER,
     COMP_PREDICTIVE,
     MS_REL_ACC,
@@ -77,10 +76,10 @@ from seatctl.model.damper import damper_force, inverse_current
 from seatctl.model.plant import suspension_force
 
 
-
 @kernel
-def _backoff_gain(p: ControllerParams, state: NDArray[np.float64], rel_vel: float,
-                  rel_acc: float) -> float:
+def _backoff_gain(
+    p: ControllerParams, state: NDArray[np.float64], rel_vel: float, rel_acc: float
+) -> float:
     # Frequency of the relative motion from running mean squares (0 before any motion).
     a = p.backoff_alpha
     state[MS_REL_VEL] += a * (rel_vel * rel_vel - state[MS_REL_VEL])
@@ -96,8 +95,13 @@ def _backoff_gain(p: ControllerParams, state: NDArray[np.float64], rel_vel: floa
 
 
 @kernel
-def backstepping_step(p: ControllerParams, compensator: int, state: NDArray[np.float64],
-                      est: NDArray[np.float64], rec: NDArray[np.float64]) -> float:
+def backstepping_step(
+    p: ControllerParams,
+    compensator: int,
+    state: NDArray[np.float64],
+    est: NDArray[np.float64],
+    rec: NDArray[np.float64],
+) -> float:
     """One tick of ABC (``COMP_NONE``) or ABC-C; returns the commanded current [A].
 
     Parameters
@@ -180,4 +184,3 @@ def backstepping_step(p: ControllerParams, compensator: int, state: NDArray[np.f
     rec[REC_E2] = e2
     rec[REC_S] = s_int
     return current
-

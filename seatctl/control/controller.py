@@ -13,9 +13,9 @@ from numpy.typing import NDArray
 from seatctl.config import Config
 from seatctl.control.backstepping import backstepping_step
 from seatctl.control.params import (
-    COMP_PREDICTIVE,
     COMP_NONE,
     COMP_PAPER,
+    COMP_PREDICTIVE,
     KIND_ABC,
     KIND_ABCC,
     KIND_ABCC_PAPER,
@@ -38,8 +38,12 @@ def controller_reset(p: ControllerParams, state: NDArray[np.float64]) -> None:
 
 
 @kernel
-def controller_step(p: ControllerParams, state: NDArray[np.float64],
-                    est: NDArray[np.float64], rec: NDArray[np.float64]) -> float:
+def controller_step(
+    p: ControllerParams,
+    state: NDArray[np.float64],
+    est: NDArray[np.float64],
+    rec: NDArray[np.float64],
+) -> float:
     """Commanded current [A] for this tick, before the watchdog.
 
     Parameters
@@ -94,5 +98,3 @@ class Controller:
     def theta_hat(self) -> float:
         """Current estimate of 1/M [1/kg] (backstepping laws; 1/M_init otherwise)."""
         return float(self.state[THETA_HAT])
-
-

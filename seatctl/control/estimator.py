@@ -79,9 +79,12 @@ def estimator_params(config: EstimatorConfig, period_s: float) -> EstimatorParam
     obs_a = inv @ (eye + a * period_s / 2.0)
     obs_b = inv @ b * (period_s / 2.0)
     return EstimatorParams(
-        np.ascontiguousarray(g_b, dtype=np.float64), np.ascontiguousarray(g_a, dtype=np.float64),
-        np.ascontiguousarray(h_b, dtype=np.float64), np.ascontiguousarray(h_a, dtype=np.float64),
-        np.ascontiguousarray(obs_a), np.ascontiguousarray(obs_b),
+        np.ascontiguousarray(g_b, dtype=np.float64),
+        np.ascontiguousarray(g_a, dtype=np.float64),
+        np.ascontiguousarray(h_b, dtype=np.float64),
+        np.ascontiguousarray(h_a, dtype=np.float64),
+        np.ascontiguousarray(obs_a),
+        np.ascontiguousarray(obs_b),
     )
 
 
@@ -91,8 +94,9 @@ def new_estimator_state() -> NDArray[np.float64]:
 
 
 @kernel
-def _biquad(x: float, b: NDArray[np.float64], a: NDArray[np.float64],
-            state: NDArray[np.float64], at: int) -> float:
+def _biquad(
+    x: float, b: NDArray[np.float64], a: NDArray[np.float64], state: NDArray[np.float64], at: int
+) -> float:
     # Direct form II transposed; a[0] is 1 after the bilinear transform.
     y = b[0] * x + state[at]
     state[at] = b[1] * x - a[1] * y + state[at + 1]
@@ -101,8 +105,9 @@ def _biquad(x: float, b: NDArray[np.float64], a: NDArray[np.float64],
 
 
 @kernel
-def estimator_calibrate(state: NDArray[np.float64], acc_seat: float, acc_base: float,
-                        rel_disp: float) -> None:
+def estimator_calibrate(
+    state: NDArray[np.float64], acc_seat: float, acc_base: float, rel_disp: float
+) -> None:
     """Accumulate one at-rest sample towards the sensor offsets (activation)."""
     state[_SUM_SEAT] += acc_seat
     state[_SUM_BASE] += acc_base
@@ -121,8 +126,14 @@ def estimator_finish_calibration(state: NDArray[np.float64]) -> None:
 
 
 @kernel
-def estimator_step(state: NDArray[np.float64], acc_seat: float, acc_base: float,
-                   rel_disp: float, p: EstimatorParams, est: NDArray[np.float64]) -> None:
+def estimator_step(
+    state: NDArray[np.float64],
+    acc_seat: float,
+    acc_base: float,
+    rel_disp: float,
+    p: EstimatorParams,
+    est: NDArray[np.float64],
+) -> None:
     """Update the estimate with one sample.
 
     Parameters
@@ -140,19 +151,18 @@ def estimator_step(state: NDArray[np.float64], acc_seat: float, acc_base: float,
     a_base = acc_base - state[_OFF_BASE]
     q_meas = rel_disp - state[_OFF_RD]
 
-    v_seat = _biquad(_biquad(a_seat, p.g_b, p.g_a, state, _G_SEAT), p.h_b, p.h_a, state,
-                     _H_SEAT_V)
+    v_seat = _biquad(_biquad(a_seat, p.g_b, p.g_a, state, _G_SEAT), p.h_b, p.h_a, state, _H_SEAT_V)
     x_seat = _biquad(v_seat, p.h_b, p.h_a, state, _H_SEAT_X)
-    v_base = _biquad(_biquad(a_base, p.g_b, p.g_a, state, _G_BASE), p.h_b, p.h_a, state,
-                     _H_BASE_V)
+    v_base = _biquad(_biquad(a_base, p.g_b, p.g_a, state, _G_BASE), p.h_b, p.h_a, state, _H_BASE_V)
 
     # Bilinear observer update uses the mean of the previous and the current input.
     u0 = q_meas + state[_U_PREV]
     u1 = (a_seat - a_base) + state[_U_PREV + 1]
     s0, s1 = state[_OBS], state[_OBS + 1]
     state[_OBS] = p.obs_a[0, 0] * s0 + p.obs_a[0, 1] * s1 + p.obs_b[0, 0] * u0 + p.obs_b[0, 1] * u1
-    state[_OBS + 1] = (p.obs_a[1, 0] * s0 + p.obs_a[1, 1] * s1 + p.obs_b[1, 0] * u0
-                       + p.obs_b[1, 1] * u1)
+    state[_OBS + 1] = (
+        p.obs_a[1, 0] * s0 + p.obs_a[1, 1] * s1 + p.obs_b[1, 0] * u0 + p.obs_b[1, 1] * u1
+    )
     state[_U_PREV] = q_meas
     state[_U_PREV + 1] = a_seat - a_base
 
@@ -168,8 +178,15 @@ def estimator_step(state: NDArray[np.float64], acc_seat: float, acc_base: float,
 
 
 @kernel
-def ideal_estimate(q: float, qd: float, z: float, zd: float, acc_seat: float,
-                   acc_base: float, est: NDArray[np.float64]) -> None:
+def ideal_estimate(
+    q: float,
+    qd: float,
+    z: float,
+    zd: float,
+    acc_seat: float,
+    acc_base: float,
+    est: NDArray[np.float64],
+) -> None:
     """The true state in estimate form (``--ideal-sensors`` analysis only)."""
     est[EST_X] = q + z
     est[EST_XD] = qd + zd

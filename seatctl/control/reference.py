@@ -41,8 +41,16 @@ class ReferenceParams(NamedTuple):
 def reference_params(config: ControllerConfig) -> ReferenceParams:
     """Kernel parameters from the controller config (cut-offs given in Hz there)."""
     return ReferenceParams(
-        config.l1, config.l2, config.n1, config.n2, config.d1, config.d2, config.c1,
-        config.c2, 2.0 * math.pi * config.eps10_hz, 2.0 * math.pi * config.eps20_hz,
+        config.l1,
+        config.l2,
+        config.n1,
+        config.n2,
+        config.d1,
+        config.d2,
+        config.c1,
+        config.c2,
+        2.0 * math.pi * config.eps10_hz,
+        2.0 * math.pi * config.eps20_hz,
     )
 
 
@@ -73,8 +81,9 @@ def _cutoffs(q_r: float, p: ReferenceParams) -> tuple[float, float, float, float
 
 
 @kernel
-def _rates(x1r: float, y1: float, y2: float, j2: float, z: float, zd: float,
-           p: ReferenceParams) -> tuple[float, float, float, float, float, float]:
+def _rates(
+    x1r: float, y1: float, y2: float, j2: float, z: float, zd: float, p: ReferenceParams
+) -> tuple[float, float, float, float, float, float]:
     """State derivatives, plus x2r and x2r' (the reference velocity and acceleration)."""
     q_r = x1r - z
     eps1, deps1, eps2, deps2 = _cutoffs(q_r, p)
@@ -89,32 +98,34 @@ def _rates(x1r: float, y1: float, y2: float, j2: float, z: float, zd: float,
     dj1 = j2 - p.d1 * j1
     deps1_dt = deps1 * dq_r
     deps2_dt = deps2 * dq_r
-    dx2rd = (-p.d1 * dj1 + deps1_dt * y1 + eps1 * dy1
-             - deps2_dt * (q_r - y2) - eps2 * (dq_r - dy2))
+    dx2rd = -p.d1 * dj1 + deps1_dt * y1 + eps1 * dy1 - deps2_dt * (q_r - y2) - eps2 * (dq_r - dy2)
     dx2r = dj2 + dx2rd
     return x2r, dy1, dy2, dj2, x2r, dx2r
 
 
 @kernel
-def reference_outputs(state: NDArray[np.float64], z: float, zd: float,
-                      p: ReferenceParams) -> tuple[float, float, float]:
+def reference_outputs(
+    state: NDArray[np.float64], z: float, zd: float, p: ReferenceParams
+) -> tuple[float, float, float]:
     """Reference displacement x1r [m], velocity x2r [m/s] and acceleration x2r' [m/s^2]."""
     x2r, _, _, _, _, dx2r = _rates(state[X1R], state[Y1], state[Y2], state[J2], z, zd, p)
     return state[X1R], x2r, dx2r
 
 
 @kernel
-def reference_advance(state: NDArray[np.float64], z: float, zd: float, p: ReferenceParams,
-                      dt: float) -> None:
+def reference_advance(
+    state: NDArray[np.float64], z: float, zd: float, p: ReferenceParams, dt: float
+) -> None:
     """Advance the reference model one control period with RK4, inputs held."""
     s0, s1, s2, s3 = state[X1R], state[Y1], state[Y2], state[J2]
     a0, a1, a2, a3, _, _ = _rates(s0, s1, s2, s3, z, zd, p)
-    b0, b1, b2, b3, _, _ = _rates(s0 + 0.5 * dt * a0, s1 + 0.5 * dt * a1, s2 + 0.5 * dt * a2,
-                                  s3 + 0.5 * dt * a3, z, zd, p)
-    c0, c1, c2, c3, _, _ = _rates(s0 + 0.5 * dt * b0, s1 + 0.5 * dt * b1, s2 + 0.5 * dt * b2,
-                                  s3 + 0.5 * dt * b3, z, zd, p)
-    e0, e1, e2, e3, _, _ = _rates(s0 + dt * c0, s1 + dt * c1, s2 + dt * c2, s3 + dt * c3,
-                                  z, zd, p)
+    b0, b1, b2, b3, _, _ = _rates(
+        s0 + 0.5 * dt * a0, s1 + 0.5 * dt * a1, s2 + 0.5 * dt * a2, s3 + 0.5 * dt * a3, z, zd, p
+    )
+    c0, c1, c2, c3, _, _ = _rates(
+        s0 + 0.5 * dt * b0, s1 + 0.5 * dt * b1, s2 + 0.5 * dt * b2, s3 + 0.5 * dt * b3, z, zd, p
+    )
+    e0, e1, e2, e3, _, _ = _rates(s0 + dt * c0, s1 + dt * c1, s2 + dt * c2, s3 + dt * c3, z, zd, p)
     state[X1R] = s0 + dt / 6.0 * (a0 + 2.0 * b0 + 2.0 * c0 + e0)
     state[Y1] = s1 + dt / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
     state[Y2] = s2 + dt / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + e2)

@@ -28,7 +28,13 @@ class DamperParams(NamedTuple):
 def damper_params(config: DamperConfig) -> DamperParams:
     """Kernel parameters from the config section."""
     return DamperParams(
-        config.b1, config.k1, config.b2, config.k2, config.alpha3, config.k, config.f0,
+        config.b1,
+        config.k1,
+        config.b2,
+        config.k2,
+        config.alpha3,
+        config.k,
+        config.f0,
         config.inverse_guard,
     )
 
@@ -100,8 +106,11 @@ def inverse_current(
 
 @kernel
 def _damper_force_loop(
-    current: NDArray[np.float64], x: NDArray[np.float64], v: NDArray[np.float64],
-    p: DamperParams, out: NDArray[np.float64],
+    current: NDArray[np.float64],
+    x: NDArray[np.float64],
+    v: NDArray[np.float64],
+    p: DamperParams,
+    out: NDArray[np.float64],
 ) -> None:
     for j in range(out.shape[0]):
         out[j] = damper_force(current[j], x[j], v[j], p)
@@ -131,7 +140,10 @@ def damper_force_array(
     )
     out = np.empty(current.shape, dtype=np.float64)
     _damper_force_loop(
-        np.ascontiguousarray(current).ravel(), np.ascontiguousarray(x).ravel(),
-        np.ascontiguousarray(v).ravel(), p, out.reshape(-1),
+        np.ascontiguousarray(current).ravel(),
+        np.ascontiguousarray(x).ravel(),
+        np.ascontiguousarray(v).ravel(),
+        p,
+        out.reshape(-1),
     )
     return out

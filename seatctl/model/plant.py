@@ -72,8 +72,9 @@ def suspension_force(q: float, qd: float, current_a: float, p: PlantParams) -> f
 
 
 @kernel
-def delayed_command(history: NDArray[np.float64], tick: int, fraction: float,
-                    p: PlantParams) -> float:
+def delayed_command(
+    history: NDArray[np.float64], tick: int, fraction: float, p: PlantParams
+) -> float:
     """The commanded current as the coil driver sees it at ``tick + fraction``.
 
     Commands are zero-order held per tick, so the delayed signal is the command issued
@@ -86,8 +87,9 @@ def delayed_command(history: NDArray[np.float64], tick: int, fraction: float,
 
 
 @kernel
-def _derivatives(q: float, qd: float, ia: float, zdd: float, i_delayed: float,
-                 p: PlantParams) -> tuple[float, float, float]:
+def _derivatives(
+    q: float, qd: float, ia: float, zdd: float, i_delayed: float, p: PlantParams
+) -> tuple[float, float, float]:
     current = ia if p.lag_s > 0.0 else i_delayed
     qdd = suspension_force(q, qd, current, p) / p.mass_kg - zdd
     dia = (i_delayed - ia) / p.lag_s if p.lag_s > 0.0 else 0.0
@@ -95,8 +97,15 @@ def _derivatives(q: float, qd: float, ia: float, zdd: float, i_delayed: float,
 
 
 @kernel
-def plant_step(state: NDArray[np.float64], history: NDArray[np.float64], tick: int,
-               command_a: float, zdd_start: float, zdd_end: float, p: PlantParams) -> None:
+def plant_step(
+    state: NDArray[np.float64],
+    history: NDArray[np.float64],
+    tick: int,
+    command_a: float,
+    zdd_start: float,
+    zdd_end: float,
+    p: PlantParams,
+) -> None:
     """Advance the plant from tick ``tick`` to ``tick + 1`` with fixed-step RK4.
 
     Parameters
@@ -135,10 +144,12 @@ def plant_step(state: NDArray[np.float64], history: NDArray[np.float64], tick: i
             um = delayed_command(history, tick, fm, p)
             ub = delayed_command(history, tick, f1, p)
         k1q, k1v, k1i = _derivatives(q, qd, ia, za, ua, p)
-        k2q, k2v, k2i = _derivatives(q + 0.5 * h * k1q, qd + 0.5 * h * k1v,
-                                     ia + 0.5 * h * k1i, zm, um, p)
-        k3q, k3v, k3i = _derivatives(q + 0.5 * h * k2q, qd + 0.5 * h * k2v,
-                                     ia + 0.5 * h * k2i, zm, um, p)
+        k2q, k2v, k2i = _derivatives(
+            q + 0.5 * h * k1q, qd + 0.5 * h * k1v, ia + 0.5 * h * k1i, zm, um, p
+        )
+        k3q, k3v, k3i = _derivatives(
+            q + 0.5 * h * k2q, qd + 0.5 * h * k2v, ia + 0.5 * h * k2i, zm, um, p
+        )
         k4q, k4v, k4i = _derivatives(q + h * k3q, qd + h * k3v, ia + h * k3i, zb, ub, p)
         q += h / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
         qd += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
@@ -150,8 +161,9 @@ def plant_step(state: NDArray[np.float64], history: NDArray[np.float64], tick: i
 
 
 @kernel
-def actual_current(state: NDArray[np.float64], history: NDArray[np.float64], tick: int,
-                   p: PlantParams) -> float:
+def actual_current(
+    state: NDArray[np.float64], history: NDArray[np.float64], tick: int, p: PlantParams
+) -> float:
     """Current in the coil at the start of ``tick`` [A] (just before its command lands)."""
     if p.lag_s > 0.0:
         return state[IA]
@@ -159,8 +171,9 @@ def actual_current(state: NDArray[np.float64], history: NDArray[np.float64], tic
 
 
 @kernel
-def seat_acceleration(state: NDArray[np.float64], history: NDArray[np.float64], tick: int,
-                      p: PlantParams) -> float:
+def seat_acceleration(
+    state: NDArray[np.float64], history: NDArray[np.float64], tick: int, p: PlantParams
+) -> float:
     """Absolute seat acceleration x'' = q'' + z'' = F / M at the start of ``tick`` [m/s^2]."""
     current = actual_current(state, history, tick, p)
     return suspension_force(state[Q], state[QD], current, p) / p.mass_kg

@@ -34,8 +34,12 @@ class SensorParams(NamedTuple):
 def sensor_params(config: SensorsConfig) -> SensorParams:
     """Kernel parameters from the config section."""
     return SensorParams(
-        config.noise_acc_seat_m_s2, config.noise_acc_base_m_s2, config.noise_rel_disp_m,
-        config.bias_acc_seat_m_s2, config.bias_acc_base_m_s2, config.quant_acc_m_s2,
+        config.noise_acc_seat_m_s2,
+        config.noise_acc_base_m_s2,
+        config.noise_rel_disp_m,
+        config.bias_acc_seat_m_s2,
+        config.bias_acc_base_m_s2,
+        config.quant_acc_m_s2,
         config.quant_rel_disp_m,
     )
 
@@ -66,9 +70,14 @@ def _quantise(value: float, step: float) -> float:
 
 
 @kernel
-def measure(acc_seat: float, acc_base: float, rel_disp: float,
-            noise_row: NDArray[np.float64], p: SensorParams,
-            out: NDArray[np.float64]) -> None:
+def measure(
+    acc_seat: float,
+    acc_base: float,
+    rel_disp: float,
+    noise_row: NDArray[np.float64],
+    p: SensorParams,
+    out: NDArray[np.float64],
+) -> None:
     """What the sensors report for the true channel values.
 
     Parameters
@@ -83,8 +92,6 @@ def measure(acc_seat: float, acc_base: float, rel_disp: float,
     out
         ``[acc_seat, acc_base, rel_disp]`` as measured, written in place.
     """
-    out[0] = _quantise(acc_seat + p.bias_acc_seat + p.sigma_acc_seat * noise_row[0],
-                       p.quant_acc)
-    out[1] = _quantise(acc_base + p.bias_acc_base + p.sigma_acc_base * noise_row[1],
-                       p.quant_acc)
+    out[0] = _quantise(acc_seat + p.bias_acc_seat + p.sigma_acc_seat * noise_row[0], p.quant_acc)
+    out[1] = _quantise(acc_base + p.bias_acc_base + p.sigma_acc_base * noise_row[1], p.quant_acc)
     out[2] = _quantise(rel_disp + p.sigma_rel_disp * noise_row[2], p.quant_rel_disp)

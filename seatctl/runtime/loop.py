@@ -25,6 +25,7 @@ from hal import Backend, SampleStatus, backend_class
 from hal.errors import HalConfigurationError, HalError
 from seatctl import __version__
 from seatctl.config import Config
+from seatctl.control.controller import Controller
 from seatctl.control.estimator import (
     EST_QD,
     EST_X,
@@ -37,7 +38,6 @@ from seatctl.control.estimator import (
     new_estimator_state,
 )
 from seatctl.control.params import RECORD_NAMES, RECORD_SIZE
-from seatctl.control.controller import Controller
 from seatctl.errors import ConfigError
 from seatctl.runtime.clock import Clock, MonotonicClock, VirtualClock
 from seatctl.runtime.log import get_logger
@@ -57,10 +57,23 @@ from seatctl.runtime.watchdog import (
 
 #: Columns of a daemon recording, one row per tick.
 RECORD_CHANNELS: tuple[str, ...] = (
-    "t", "seq", "acc_seat", "acc_base", "rel_disp", "i_meas", "i_cmd",
+    "t",
+    "seq",
+    "acc_seat",
+    "acc_base",
+    "rel_disp",
+    "i_meas",
+    "i_cmd",
     *RECORD_NAMES,
-    "est_x", "est_xd", "est_zd", "est_qd",
-    "wake_latency_s", "compute_s", "missed", "fresh", "latched",
+    "est_x",
+    "est_xd",
+    "est_zd",
+    "est_qd",
+    "wake_latency_s",
+    "compute_s",
+    "missed",
+    "fresh",
+    "latched",
 )
 _COL = {name: i for i, name in enumerate(RECORD_CHANNELS)}
 
@@ -145,8 +158,9 @@ class ControlDaemon:
         :mod:`seatctl.runtime.recorder`).
     """
 
-    def __init__(self, config: Config, backend: Backend, clock: Clock | None = None,
-                 recorder: Any = None) -> None:
+    def __init__(
+        self, config: Config, backend: Backend, clock: Clock | None = None, recorder: Any = None
+    ) -> None:
         self.config = config
         self.backend = backend
         self.log = get_logger("seatctl.daemon")
@@ -183,8 +197,9 @@ class ControlDaemon:
         self.active = True
         current = self.backend.current
         current.safe()
-        rest_ticks = int(round(self.config.estimator.offset_window_s
-                               / self.config.runtime.period_s))
+        rest_ticks = int(
+            round(self.config.estimator.offset_window_s / self.config.runtime.period_s)
+        )
         sensors = self.backend.sensors
         timeout = self._read_timeout()
         self.scheduler.start()
@@ -197,8 +212,9 @@ class ControlDaemon:
                 self.scheduler.wait()
             sample = sensors.read(timeout)
             if sample is not None:
-                estimator_calibrate(self.est_state, sample.acc_seat, sample.acc_base,
-                                    sample.rel_disp)
+                estimator_calibrate(
+                    self.est_state, sample.acc_seat, sample.acc_base, sample.rel_disp
+                )
                 seen += 1
             current.write(0.0)
         if seen < rest_ticks:
@@ -207,8 +223,12 @@ class ControlDaemon:
         current.enable()
         self.activated_monotonic_s = time.monotonic()
         self.notifier.ready(status="activated")
-        self.log.info("activated", backend=self.config.backend.name,
-                      controller=self.config.controller.name, offset_samples=seen)
+        self.log.info(
+            "activated",
+            backend=self.config.backend.name,
+            controller=self.config.controller.name,
+            offset_samples=seen,
+        )
 
     def deactivate(self) -> None:
         """0 A and amplifier disabled, through the driver; safe to call twice."""
@@ -238,8 +258,9 @@ class ControlDaemon:
             return self.config.runtime.input_timeout_s
         return 0.0
 
-    def run(self, max_ticks: int | None, stop: StopFlag,
-            tick_hook: Callable[[int], None] | None = None) -> str:
+    def run(
+        self, max_ticks: int | None, stop: StopFlag, tick_hook: Callable[[int], None] | None = None
+    ) -> str:
         """Run ticks until ``max_ticks`` or ``stop``; returns why it stopped.
 
         Parameters
@@ -267,9 +288,14 @@ class ControlDaemon:
         finally:
             sys.setswitchinterval(previous_switch)
 
-    def _loop(self, max_ticks: int | None, stop: StopFlag,
-              tick_hook: Callable[[int], None] | None, status_every: int,
-              ping_every: int) -> str:
+    def _loop(
+        self,
+        max_ticks: int | None,
+        stop: StopFlag,
+        tick_hook: Callable[[int], None] | None,
+        status_every: int,
+        ping_every: int,
+    ) -> str:
         backend = self.backend
         sensors = backend.sensors
         current_port = backend.current
@@ -310,9 +336,23 @@ class ControlDaemon:
                 amplifier_fault = True
             latched = is_latched(wd_state)
             backend.report_host_state(latched, total_trips(wd_state))
-            current = control_tick(ep, est_state, cp, ctrl_state, wp, wd_state, fresh, False,
-                                   acc_seat, acc_base, rel_disp, missed > 0,
-                                   amplifier_fault, est, rec)
+            current = control_tick(
+                ep,
+                est_state,
+                cp,
+                ctrl_state,
+                wp,
+                wd_state,
+                fresh,
+                False,
+                acc_seat,
+                acc_base,
+                rel_disp,
+                missed > 0,
+                amplifier_fault,
+                est,
+                rec,
+            )
             current_port.write(current)
             compute_s = perf() - t_read
             self.last_current_a = current
@@ -327,7 +367,7 @@ class ControlDaemon:
                 row[4] = rel_disp
                 row[5] = sample.i_meas if sample is not None else nan
                 row[6] = current
-                row[7:7 + RECORD_SIZE] = rec
+                row[7 : 7 + RECORD_SIZE] = rec
                 base = 7 + RECORD_SIZE
                 row[base] = est[EST_X]
                 row[base + 1] = est[EST_XD]
@@ -369,11 +409,17 @@ def _no_gc_guard() -> Iterator[None]:
     yield
 
 
-def run_daemon(config: Config, *, duration_s: float | None = None,
-               record: str | Path | None = None, backend: Backend | None = None,
-               clock: Clock | None = None, stop: StopFlag | None = None,
-               tick_hook: Callable[[int], None] | None = None,
-               handle_signals: bool = True) -> RunResult:
+def run_daemon(
+    config: Config,
+    *,
+    duration_s: float | None = None,
+    record: str | Path | None = None,
+    backend: Backend | None = None,
+    clock: Clock | None = None,
+    stop: StopFlag | None = None,
+    tick_hook: Callable[[int], None] | None = None,
+    handle_signals: bool = True,
+) -> RunResult:
     """Configure, activate, run and safely stop the daemon; the library face of ``run``.
 
     Parameters
@@ -409,13 +455,21 @@ def run_daemon(config: Config, *, duration_s: float | None = None,
         from seatctl.runtime.recorder import Recorder, config_attrs
 
         attrs = config_attrs(config)
-        attrs.update(seatctl_version=__version__, backend=config.backend.name,
-                     controller=config.controller.name, excitation=config.excitation.name)
-        recorder = Recorder(Path(record), RECORD_CHANNELS, attrs,
-                            flush_interval_s=config.recorder.flush_interval_s,
-                            period_s=period_s,
-                            # On the virtual clock the loop outruns any disk: wait for it.
-                            drop_when_behind=config.runtime.clock != "virtual")
+        attrs.update(
+            seatctl_version=__version__,
+            backend=config.backend.name,
+            controller=config.controller.name,
+            excitation=config.excitation.name,
+        )
+        recorder = Recorder(
+            Path(record),
+            RECORD_CHANNELS,
+            attrs,
+            flush_interval_s=config.recorder.flush_interval_s,
+            period_s=period_s,
+            # On the virtual clock the loop outruns any disk: wait for it.
+            drop_when_behind=config.runtime.clock != "virtual",
+        )
     daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder)
     stop = stop if stop is not None else StopFlag()
     max_ticks = None if duration_s is None else int(round(duration_s / period_s))
@@ -435,8 +489,12 @@ def run_daemon(config: Config, *, duration_s: float | None = None,
     metrics: dict[str, Any] = {}
     if len(data) > int(config.metrics.skip_s / period_s) + 10:
         metrics = compute_metrics(
-            data[:, 0], 1.0 / period_s, acc_base=data[:, 1], rel_disp=data[:, 2],
-            current=data[:, 3], skip_s=config.metrics.skip_s,
+            data[:, 0],
+            1.0 / period_s,
+            acc_base=data[:, 1],
+            rel_disp=data[:, 2],
+            current=data[:, 3],
+            skip_s=config.metrics.skip_s,
             mtvv_window_s=config.metrics.mtvv_window_s,
         ).to_dict()
     status = backend.current.status()

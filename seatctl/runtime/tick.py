@@ -22,11 +22,23 @@ from seatctl.runtime.watchdog import (
 
 
 @kernel
-def control_tick(ep: EstimatorParams, est_state: NDArray[np.float64], cp: ControllerParams,
-                 ctrl_state: NDArray[np.float64], wp: WatchdogParams,
-                 wd_state: NDArray[np.float64], fresh: bool, ideal: bool, acc_seat: float,
-                 acc_base: float, rel_disp: float, overrun: bool, amplifier_fault: bool,
-                 est: NDArray[np.float64], rec: NDArray[np.float64]) -> float:
+def control_tick(
+    ep: EstimatorParams,
+    est_state: NDArray[np.float64],
+    cp: ControllerParams,
+    ctrl_state: NDArray[np.float64],
+    wp: WatchdogParams,
+    wd_state: NDArray[np.float64],
+    fresh: bool,
+    ideal: bool,
+    acc_seat: float,
+    acc_base: float,
+    rel_disp: float,
+    overrun: bool,
+    amplifier_fault: bool,
+    est: NDArray[np.float64],
+    rec: NDArray[np.float64],
+) -> float:
     """One control tick; returns the current to write to the amplifier [A].
 
     Parameters
@@ -54,8 +66,9 @@ def control_tick(ep: EstimatorParams, est_state: NDArray[np.float64], cp: Contro
         # No new data: hold the last command until the watchdog declares the data stale.
         command = wd_state[LAST_COMMAND]
     wd_state[LAST_COMMAND] = command if command == command else 0.0
-    current = watchdog_step(wd_state, wp, fresh, acc_seat, acc_base, rel_disp, command,
-                            overrun, amplifier_fault)
+    current = watchdog_step(
+        wd_state, wp, fresh, acc_seat, acc_base, rel_disp, command, overrun, amplifier_fault
+    )
     if watchdog_wants_reset(wd_state):
         controller_reset(cp, ctrl_state)
     return current

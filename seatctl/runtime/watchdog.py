@@ -83,9 +83,17 @@ def _trip(state: NDArray[np.float64], reason: int) -> None:
 
 
 @kernel
-def watchdog_step(state: NDArray[np.float64], p: WatchdogParams, fresh: bool,
-                  acc_seat: float, acc_base: float, rel_disp: float, command_a: float,
-                  overrun: bool, amplifier_fault: bool) -> float:
+def watchdog_step(
+    state: NDArray[np.float64],
+    p: WatchdogParams,
+    fresh: bool,
+    acc_seat: float,
+    acc_base: float,
+    rel_disp: float,
+    command_a: float,
+    overrun: bool,
+    amplifier_fault: bool,
+) -> float:
     """The current that may reach the amplifier this tick [A].
 
     Parameters
@@ -125,8 +133,11 @@ def watchdog_step(state: NDArray[np.float64], p: WatchdogParams, fresh: bool,
         fault = REASON_STALE
     elif state[_OVERRUNS] >= p.overrun_limit:
         fault = REASON_OVERRUN
-    elif fresh and not (abs(acc_seat) <= p.acc_limit and abs(acc_base) <= p.acc_limit
-                        and abs(rel_disp) <= p.rel_disp_limit):
+    elif fresh and not (
+        abs(acc_seat) <= p.acc_limit
+        and abs(acc_base) <= p.acc_limit
+        and abs(rel_disp) <= p.rel_disp_limit
+    ):
         fault = REASON_OUT_OF_RANGE  # also catches NaN samples
     elif not math.isfinite(command_a):
         fault = REASON_NONFINITE

@@ -10,11 +10,19 @@ from seatctl.simulation import simulate_trace
 def test_abc_tracks_the_reference_where_a_damper_can() -> None:
     # Ideal sensors, no actuator delay, the true mass, the paper's reference, and an
     # input slow enough that the reference asks for motion a damper can produce.
-    config = load_config(None, [
-        "controller.name=abc", "plant.delay_s=0", "plant.current_lag_s=0",
-        "controller.mass_init_kg=60", "controller.eps10_hz=1.0", "excitation.name=harmonic",
-        "excitation.frequency_hz=0.5", "excitation.duration_s=20",
-    ])
+    config = load_config(
+        None,
+        [
+            "controller.name=abc",
+            "plant.delay_s=0",
+            "plant.current_lag_s=0",
+            "controller.mass_init_kg=60",
+            "controller.eps10_hz=1.0",
+            "excitation.name=harmonic",
+            "excitation.frequency_hz=0.5",
+            "excitation.duration_s=20",
+        ],
+    )
     trace = simulate_trace(config, ideal_sensors=True)
     e1, x1r = trace.channel("e1")[5000:], trace.channel("x1r")[5000:]
     assert np.sqrt(np.mean(e1**2)) < 0.5 * np.sqrt(np.mean(x1r**2))
@@ -23,8 +31,15 @@ def test_abc_tracks_the_reference_where_a_damper_can() -> None:
 @pytest.mark.parametrize("name", ["abc", "abcc", "abcc-paper"])
 @pytest.mark.parametrize("excitation", ["em3", "bump", "harmonic"])
 def test_theta_hat_never_leaves_its_bounds(name: str, excitation: str) -> None:
-    config = load_config(None, [f"controller.name={name}", f"excitation.name={excitation}",
-                                "excitation.duration_s=10", "controller.r=1.0"])
+    config = load_config(
+        None,
+        [
+            f"controller.name={name}",
+            f"excitation.name={excitation}",
+            "excitation.duration_s=10",
+            "controller.r=1.0",
+        ],
+    )
     theta = simulate_trace(config).channel("theta_hat")
     assert theta.min() >= 1 / 110 - 1e-15
     assert theta.max() <= 1 / 50 + 1e-15
@@ -40,10 +55,11 @@ def test_abcc_with_zero_window_is_abc(variant: str) -> None:
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 @pytest.mark.parametrize("excitation", EXCITATIONS)
-def test_no_controller_produces_nan_and_currents_stay_in_bounds(name: str,
-                                                                excitation: str) -> None:
-    config = load_config(None, [f"controller.name={name}", f"excitation.name={excitation}",
-                                "excitation.duration_s=6"])
+def test_no_controller_produces_nan_and_currents_stay_in_bounds(name: str, excitation: str) -> None:
+    config = load_config(
+        None,
+        [f"controller.name={name}", f"excitation.name={excitation}", "excitation.duration_s=6"],
+    )
     trace = simulate_trace(config)
     assert np.all(np.isfinite(trace.data))
     current = trace.channel("i_cmd")

@@ -49,10 +49,15 @@ def test_velocities_at_2_hz_within_2_percent_and_5_degrees() -> None:
 
 def test_accelerometer_bias_keeps_displacement_estimates_within_5mm_over_10_minutes() -> None:
     def estimate(bias: float) -> np.ndarray:
-        config = load_config(None, [
-            "controller.name=passive", "excitation.duration_s=600",
-            f"sensors.bias_acc_seat_m_s2={bias}", f"sensors.bias_acc_base_m_s2={bias}",
-        ])
+        config = load_config(
+            None,
+            [
+                "controller.name=passive",
+                "excitation.duration_s=600",
+                f"sensors.bias_acc_seat_m_s2={bias}",
+                f"sensors.bias_acc_base_m_s2={bias}",
+            ],
+        )
         trace = simulate_trace(config)
         return trace.channel("est_x")
 
@@ -61,8 +66,10 @@ def test_accelerometer_bias_keeps_displacement_estimates_within_5mm_over_10_minu
     # What the bias does to the displacement estimate over 10 minutes.
     assert np.abs(biased - clean).max() < 0.005
     # And the estimate itself stays bounded, without drift, against the seat's true motion.
-    config = load_config(None, ["controller.name=passive", "excitation.duration_s=600",
-                                "sensors.bias_acc_seat_m_s2=0.05"])
+    config = load_config(
+        None,
+        ["controller.name=passive", "excitation.duration_s=600", "sensors.bias_acc_seat_m_s2=0.05"],
+    )
     trace = simulate_trace(config)
     x_true = trace.channel("rel_disp") + trace.channel("z")
     error = trace.channel("est_x") - x_true

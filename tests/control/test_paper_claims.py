@@ -13,11 +13,14 @@ def _metrics(*overrides: str) -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def em3() -> dict[str, dict[str, float]]:
-    runs = {name: _metrics(f"controller.name={name}")
-            for name in ("passive", "skyhook", "abc", "abcc", "abcc-paper")}
+    runs = {
+        name: _metrics(f"controller.name={name}")
+        for name in ("passive", "skyhook", "abc", "abcc", "abcc-paper")
+    }
     for current in (0.5, 1.0, 1.5, 2.0):
-        runs[f"{current} A"] = _metrics("controller.name=passive",
-                                        f"controller.passive_current_a={current}")
+        runs[f"{current} A"] = _metrics(
+            "controller.name=passive", f"controller.passive_current_a={current}"
+        )
     return runs
 
 
@@ -26,8 +29,7 @@ def test_fw_rms_ordering_abcc_abc_skyhook_passive(em3: dict[str, dict[str, float
     assert fw["abcc"] < fw["abc"] < fw["skyhook"] < fw["passive"]
 
 
-def test_abcc_is_no_worse_than_the_best_constant_current(
-        em3: dict[str, dict[str, float]]) -> None:
+def test_abcc_is_no_worse_than_the_best_constant_current(em3: dict[str, dict[str, float]]) -> None:
     best = min(v["fw_rms"] for k, v in em3.items() if k.endswith(" A") or k == "passive")
     assert em3["abcc"]["fw_rms"] <= best
 
@@ -37,6 +39,7 @@ def test_abcc_relative_displacement_below_passive(em3: dict[str, dict[str, float
 
 
 def test_abcc_fw_rms_varies_at_most_10_percent_from_50_to_110_kg() -> None:
-    values = [_metrics("controller.name=abcc", f"plant.mass_kg={m}")["fw_rms"]
-              for m in (50, 70, 90, 110)]
+    values = [
+        _metrics("controller.name=abcc", f"plant.mass_kg={m}")["fw_rms"] for m in (50, 70, 90, 110)
+    ]
     assert max(values) / min(values) - 1.0 <= 0.10

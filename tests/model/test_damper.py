@@ -18,8 +18,9 @@ def _cycle(amplitude_m: float = 0.008, frequency_hz: float = 2.0, n: int = 20001
 
 
 @pytest.mark.parametrize(("current_a", "peak_n"), [(0.0, 216.1), (2.0, 1151.8)])
-def test_peak_force_of_8mm_2hz_cycle_matches_measured_forces(current_a: float,
-                                                             peak_n: float) -> None:
+def test_peak_force_of_8mm_2hz_cycle_matches_measured_forces(
+    current_a: float, peak_n: float
+) -> None:
     _, x, v = _cycle()
     assert damper_force_array(current_a, x, v, P).max() == pytest.approx(peak_n, rel=0.01)
 
@@ -46,8 +47,7 @@ def test_array_form_equals_scalar_kernel() -> None:
 
 
 @settings(max_examples=300, deadline=None)
-@given(current_a=st.floats(0.0, 2.0), x_d=st.floats(-0.05, 0.05),
-       v_d=st.floats(-0.5, 0.5))
+@given(current_a=st.floats(0.0, 2.0), x_d=st.floats(-0.05, 0.05), v_d=st.floats(-0.5, 0.5))
 def test_inverse_round_trip_returns_current(current_a: float, x_d: float, v_d: float) -> None:
     n = v_d + P.k * x_d
     denom = P.k1 * np.tanh(P.alpha3 * n) + P.k2 * n
@@ -58,8 +58,11 @@ def test_inverse_round_trip_returns_current(current_a: float, x_d: float, v_d: f
 
 
 @settings(max_examples=300, deadline=None)
-@given(force=st.floats(allow_nan=True, allow_infinity=True), x_d=st.floats(-0.1, 0.1),
-       v_d=st.floats(-1.0, 1.0))
+@given(
+    force=st.floats(allow_nan=True, allow_infinity=True),
+    x_d=st.floats(-0.1, 0.1),
+    v_d=st.floats(-1.0, 1.0),
+)
 def test_inverse_is_clamped_to_zero_and_i_max(force: float, x_d: float, v_d: float) -> None:
     current = inverse_current(force, x_d, v_d, P, 2.0)
     assert 0.0 <= current <= 2.0

@@ -9,8 +9,15 @@ from seatctl.simulation import simulate, simulate_trace
 
 
 def _resonance(mass_kg: float) -> float:
-    config = load_config(None, ["controller.name=passive", "excitation.name=sweep",
-                                "excitation.duration_s=120", f"plant.mass_kg={mass_kg}"])
+    config = load_config(
+        None,
+        [
+            "controller.name=passive",
+            "excitation.name=sweep",
+            "excitation.duration_s=120",
+            f"plant.mass_kg={mass_kg}",
+        ],
+    )
     trace = simulate_trace(config)
     tr = transmissibility(trace.channel("acc_base"), trace.channel("acc_seat"), 1000.0)
     return resonance_hz(tr, (0.8, 4.0))
@@ -25,7 +32,8 @@ def test_sweep_resonance_at_60kg_between_2_1_and_2_5_hz_and_falls_with_mass() ->
 
 @pytest.mark.parametrize("controller", ["passive", "abcc"])
 def test_halving_the_integration_step_changes_fw_rms_by_less_than_0_1_percent(
-        controller: str) -> None:
+    controller: str,
+) -> None:
     common = [f"controller.name={controller}", "excitation.duration_s=30"]
     coarse = simulate(load_config(None, [*common, "plant.substeps=4"])).metrics.fw_rms
     fine = simulate(load_config(None, [*common, "plant.substeps=8"])).metrics.fw_rms
@@ -33,20 +41,35 @@ def test_halving_the_integration_step_changes_fw_rms_by_less_than_0_1_percent(
 
 
 def test_transport_delay_shifts_the_actual_current_by_tau_p() -> None:
-    config = load_config(None, ["controller.name=skyhook", "excitation.name=harmonic",
-                                "excitation.duration_s=4", "plant.current_lag_s=0",
-                                "sensors.noise_acc_seat_m_s2=0", "sensors.noise_acc_base_m_s2=0",
-                                "sensors.noise_rel_disp_m=0"])
+    config = load_config(
+        None,
+        [
+            "controller.name=skyhook",
+            "excitation.name=harmonic",
+            "excitation.duration_s=4",
+            "plant.current_lag_s=0",
+            "sensors.noise_acc_seat_m_s2=0",
+            "sensors.noise_acc_base_m_s2=0",
+            "sensors.noise_rel_disp_m=0",
+        ],
+    )
     trace = simulate_trace(config, ideal_sensors=True)
     cmd, actual = trace.channel("i_cmd"), trace.channel("i_actual")
     lag = 40  # ticks of 1 ms
-    assert np.allclose(actual[lag + 1:], cmd[1:-lag], atol=1e-12)
+    assert np.allclose(actual[lag + 1 :], cmd[1:-lag], atol=1e-12)
 
 
 def test_seat_without_excitation_or_offset_force_stays_at_rest() -> None:
-    config = load_config(None, ["controller.name=passive", "excitation.name=bump",
-                                "excitation.bump_height_m=0", "excitation.duration_s=2",
-                                "plant.damper.f0=0"])
+    config = load_config(
+        None,
+        [
+            "controller.name=passive",
+            "excitation.name=bump",
+            "excitation.bump_height_m=0",
+            "excitation.duration_s=2",
+            "plant.damper.f0=0",
+        ],
+    )
     trace = simulate_trace(config, ideal_sensors=True)
     assert np.abs(trace.channel("rel_disp")).max() == 0.0
     assert np.abs(trace.channel("acc_seat")).max() == 0.0
