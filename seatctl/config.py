@@ -353,14 +353,23 @@ class Config:
 DEFAULT_CONFIG_NAME = "paper.yaml"
 
 
+def _configs_dir() -> Path:
+    # Installed, configs/ is the package seatctl.configs; run from a source checkout (the
+    # checkout's folder first on sys.path) it is the configs/ folder beside seatctl/.
+    try:
+        return Path(str(resources.files("seatctl.configs")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "configs"
+
+
 def default_config_path() -> Path:
     """Path of the packaged default config (``configs/paper.yaml``)."""
-    return Path(str(resources.files("seatctl.configs") / DEFAULT_CONFIG_NAME))
+    return _configs_dir() / DEFAULT_CONFIG_NAME
 
 
 def packaged_file(name: str) -> Path:
     """Path of a file shipped in ``configs/`` (a DBC file, an example config)."""
-    return Path(str(resources.files("seatctl.configs") / name))
+    return _configs_dir() / name
 
 
 def _resolved_hints(cls: type) -> dict[str, Any]:
