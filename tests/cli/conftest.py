@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import subprocess
+from collections.abc import Iterator
 
 import pytest
+import structlog
 from run_helpers import child_env, seatctl_command
 
 
@@ -18,3 +20,16 @@ def warm_caches() -> None:
         timeout=600,
         check=True,
     )
+
+
+@pytest.fixture(autouse=True)
+def _restore_logging() -> Iterator[None]:
+    """Undo the logging set-up of an in-process ``main(["run", ...])``.
+
+    ``seatctl run`` configures structlog for the whole process with the stderr of the
+    moment, which under pytest is a capture file closed after the test; later tests that
+    log would write into a closed file.
+    """
+    saved = structlog.get_config()
+    yield
+    structlog.configure(**saved)
