@@ -7,9 +7,9 @@ the baud-rate arithmetic).
 
 Faults: a port that disappears (USB unplugged, the far end of a pty closed) raises
 :class:`hal.HalConnectionError` from ``read`` and ``write`` after the amplifier port has
-marked itself faulted; ``safe()`` and ``close()`` never raise. A write that cannot leave
-within ``_WRITE_TIMEOUT_S`` (a board that stopped reading) faults the link without
-raising. Corrupted bytes are skipped by the decoder and counted (``reject_crc``,
+marked itself faulted; ``safe()`` and ``close()`` never raise. A frame that does not fit
+in the transmit buffer (a board that stopped reading) faults the link without raising.
+Corrupted bytes are skipped by the decoder and counted (``reject_crc``,
 ``reject_type``, ``rx_garbage_bytes``); a ``seq`` that does not advance is
 ``reject_sequence``. Pacing and the newest-wins rule are as on the UDP link.
 
@@ -54,7 +54,6 @@ from seatctl.config import I_MAX_HARD_LIMIT_A, Config
 _log = structlog.get_logger("drivers.serial_board")
 
 RESYNC_AFTER_S = 0.050
-_WRITE_TIMEOUT_S = 0.002
 _READ_CHUNK = 4096
 
 COUNTER_KEYS = (
@@ -179,14 +178,17 @@ class SerialSetpointLink:
             dac_mv=min(max(round(volts * 1000.0), -32768), 32767),
             flags=flags,
         )
+        data = pack_setpoint(frame)
         try:
-            port.write(pack_setpoint(frame))
-        except serial.SerialTimeoutException:
-            backend.counts["tx_timeouts"] += 1
-            return False
+            written = port.write(data)
         except (serial.SerialException, OSError) as exc:
             backend.lost(exc)
             raise HalConnectionError(f"serial port lost: {exc}") from exc
+        if written != len(data):
+            # The kernel's transmit buffer is full: the board stopped reading. (A partial
+            # frame on the wire is resynchronised by the board's decoder.)
+            backend.counts["tx_timeouts"] += 1
+            return False
         self.last_frame = frame
         backend.counts["tx_ok"] += 1
         return True
@@ -265,9 +267,10 @@ class SerialBackend(Backend):
         if self._port is not None:
             return
         try:
-            self._port = serial.Serial(
-                self.port_name, self.baudrate, timeout=0, write_timeout=_WRITE_TIMEOUT_S
-            )
+            # Non-blocking both ways. Not pyserial's write_timeout: it raises when the call
+            # as a whole took longer than the timeout, even after the frame went out, so a
+            # host thread descheduled for a few ms would fault a healthy link.
+            self._port = serial.Serial(self.port_name, self.baudrate, timeout=0, write_timeout=0)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise HalConnectionError(
                 f"backend.serial.port: cannot open {self.port_name}: {exc}"

@@ -238,7 +238,7 @@ class UdpCommandLink:
         flags = (FLAG_AMPLIFIER_ENABLE if enabled else 0) | (
             FLAG_HOST_SAFE if backend.host_safe else 0
         )
-        echo = backend.sensors.last_seq
+        echo = backend.udp_sensors.last_seq
         packet = CommandPacket(
             seq=self.seq,
             echo_seq=0 if echo is None else echo,
@@ -296,7 +296,8 @@ class SpeedgoatBackend(Backend):
         self.host_safe = False
         self.trips = 0
         self._socket: socket.socket | None = None
-        self._sensors = UdpSensorPort(self)
+        self.udp_sensors = UdpSensorPort(self)
+        self._sensors: SensorPort = self.udp_sensors
         self.link = UdpCommandLink(self)
         self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
 
@@ -316,7 +317,7 @@ class SpeedgoatBackend(Backend):
         )
 
     @property
-    def sensors(self) -> UdpSensorPort:
+    def sensors(self) -> SensorPort:
         return self._sensors
 
     @property

@@ -92,10 +92,10 @@ class Generator:
             return Datagram(rng.randbytes(rng.choice([0, 1, 39, 40, 41, rng.randint(0, 80)])),
                             True, "random")  # fmt: skip
         if r < 0.62:
-            data = bytearray(rng.choice(self.sent_valid[-20:]))
+            flipped = bytearray(rng.choice(self.sent_valid[-20:]))
             for _ in range(rng.randint(1, 3)):
-                data[rng.randrange(40)] ^= 1 << rng.randrange(8)
-            return Datagram(bytes(data), True, "mutated")
+                flipped[rng.randrange(40)] ^= 1 << rng.randrange(8)
+            return Datagram(bytes(flipped), True, "mutated")
         if r < 0.72:
             seq = (self.seq + rng.randint(1, 5)) % U32
             return Datagram(self.valid(seq), False, "wrong_sender")

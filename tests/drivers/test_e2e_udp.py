@@ -87,3 +87,60 @@ def test_closed_loop_over_udp_matches_the_virtual_clock_simulation(tmp_path: Pat
     )
     for k in METRICS:
         assert abs(errors[k]) <= TOLERANCE, f"{k}: {errors[k] * 100:+.2f} %"
+
+
+class _LockstepPort:
+    """Ticks the fake target once per host read, so the loop runs in virtual time over
+    the real sockets and the real packet format: the link's transparency, without the
+    machine's scheduling."""
+
+    def __init__(self, inner: object, fake: object) -> None:
+        self.inner = inner
+        self.fake = fake
+        self.started = False
+
+    def read(self, timeout_s: float) -> object:
+        fake = self.fake
+        now = time.monotonic()
+        fake.receive(now)  # type: ignore[attr-defined]
+        if self.started:
+            fake.far.advance(now)  # type: ignore[attr-defined]
+        self.started = True
+        fake.send_sample()  # type: ignore[attr-defined]
+        return self.inner.read(0.5)  # type: ignore[attr-defined]
+
+
+def test_lockstep_loop_over_udp_reproduces_the_virtual_clock_simulation() -> None:
+    from drivers.fakes.far_end import EventLog
+    from drivers.fakes.target import FakeTarget
+    from drivers.speedgoat import SpeedgoatBackend
+    from seatctl.config import load_config
+    from seatctl.runtime.loop import run_daemon
+
+    host_port, target_port = free_udp_port(), free_udp_port()
+    case = ["controller.name=abcc", "excitation.name=em3", "excitation.duration_s=10",
+            "runtime.clock=virtual"]  # fmt: skip
+    config = load_config(RIG, [*case, f"backend.udp.bind=127.0.0.1:{host_port}",
+                               f"backend.udp.peer=127.0.0.1:{target_port}"])  # fmt: skip
+    fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port),
+                      EventLog(keep=False))  # fmt: skip
+    fake.open()
+    backend = SpeedgoatBackend.from_config(config)
+    backend._sensors = _LockstepPort(backend.udp_sensors, fake)  # type: ignore[assignment]
+    try:
+        udp = run_daemon(config, duration_s=10.0, backend=backend, handle_signals=False)
+    finally:
+        fake.close()
+    sim_config = load_config(RIG, [*case, "backend.name=sim", "runtime.pacing=clock"])
+    sim = run_daemon(sim_config, duration_s=10.0, handle_signals=False)
+    print("\nUDP lockstep vs virtual clock:")
+    for k in METRICS:
+        err = (udp.metrics[k] - sim.metrics[k]) / sim.metrics[k]
+        print(
+            f"  {k:<8} udp {udp.metrics[k]:.6g}  virtual {sim.metrics[k]:.6g}  {err * 100:+.4f} %"
+        )
+    assert sum(udp.watchdog_trips.values()) == 0
+    assert udp.backend_counters["rx_ok"] >= 10_000  # the samples did cross the sockets
+    for k in METRICS:
+        # float32 on the wire is the only difference: far below any physical effect.
+        assert udp.metrics[k] == pytest.approx(sim.metrics[k], rel=0.005), k

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 
 from drivers.opa549 import OPA549, AmplifierPort
 from hal import HalConnectionError
-from seatctl.config import AmplifierConfig
+from seatctl.config import AmplifierConfig, build_section
+
+
+def _amp(**fields: Any) -> AmplifierConfig:
+    return build_section(AmplifierConfig, fields, "backend.amplifier")
 
 
 class RecordingLink:
@@ -28,11 +33,11 @@ class RecordingLink:
 
 def make_port(**amp: float) -> tuple[AmplifierPort, RecordingLink]:
     link = RecordingLink()
-    return AmplifierPort(OPA549(AmplifierConfig(**amp)), link), link
+    return AmplifierPort(OPA549(_amp(**amp)), link), link
 
 
 def test_input_volts_follow_transconductance_and_offset() -> None:
-    amp = OPA549(AmplifierConfig(transconductance_a_v=0.4, offset_v=0.25, v_max=10.0))
+    amp = OPA549(_amp(transconductance_a_v=0.4, offset_v=0.25, v_max=10.0))
     # V = offset + I / g_m, by hand: 0.25 + 1.0 / 0.4 = 2.75 V
     assert amp.input_volts(1.0) == pytest.approx(2.75)
     assert amp.output_current(2.75) == pytest.approx(1.0)
@@ -40,7 +45,7 @@ def test_input_volts_follow_transconductance_and_offset() -> None:
 
 
 def test_input_volts_clip_at_the_dac_range() -> None:
-    amp = OPA549(AmplifierConfig(transconductance_a_v=0.1, offset_v=0.0, v_max=10.0))
+    amp = OPA549(_amp(transconductance_a_v=0.1, offset_v=0.0, v_max=10.0))
     assert amp.input_volts(2.0) == 10.0  # 20 V asked, 10 V possible
     assert amp.input_volts(-5.0) == -10.0
 

@@ -7,6 +7,7 @@ import socket
 import struct
 import time
 from collections import Counter
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -49,7 +50,7 @@ class Rig:
 
 
 @pytest.fixture
-def rig() -> Rig:
+def rig() -> Iterator[Rig]:
     r = Rig()
     yield r
     r.close()
@@ -57,7 +58,7 @@ def rig() -> Rig:
 
 def test_fuzzed_datagrams_are_counted_by_reason_and_never_yield_a_sample(rig: Rig) -> None:
     gen = Generator(seed=20261213, expected_type=1)
-    port = rig.backend.sensors
+    port = rig.backend.udp_sensors
     port.resync_after_s = math.inf  # the test is about validation, not about resyncing
     expected: Counter[str] = Counter()
     labels: Counter[str] = Counter()

@@ -1,0 +1,60 @@
+"""The fake target refuses what the host would refuse: fuzzed command packets."""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import time
+from collections import Counter
+
+from drivers_fuzz import Generator, classify
+from drivers_support import free_udp_port, rig_config
+
+from drivers.fakes.far_end import EventLog
+from drivers.fakes.target import FakeTarget
+
+N_DATAGRAMS = 12_000
+
+
+def test_fuzzed_commands_are_counted_by_reason_and_never_applied() -> None:
+    host = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    host.bind(("127.0.0.1", 0))
+    intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    intruder.bind(("127.0.0.1", 0))
+    target_port = free_udp_port()
+    fake = FakeTarget(rig_config(), ("127.0.0.1", target_port), host.getsockname(),
+                      EventLog(keep=False))  # fmt: skip
+    fake.open()
+    fake.resync_after_s = math.inf
+    gen = Generator(seed=7, expected_type=2)
+    expected: Counter[str] = Counter()
+    last_seq: int | None = None
+    sent = 0
+    try:
+        while sent < N_DATAGRAMS:
+            batch_last_valid = None
+            for _ in range(64):
+                d = gen.next()
+                reason = classify(d, 2, last_seq)
+                if reason is None:
+                    last_seq = struct.unpack_from("<I", d.data, 4)[0]
+                    batch_last_valid = struct.unpack_from("<f", d.data, 20)[0]
+                    expected["ok"] += 1
+                else:
+                    expected[reason] += 1
+                (host if d.from_peer else intruder).sendto(d.data, ("127.0.0.1", target_port))
+                sent += 1
+            before = fake.far.command_a
+            time.sleep(0.002)
+            fake.receive(time.monotonic())
+            # The far end holds the newest valid command of the batch, or what it had.
+            want = before if batch_last_valid is None else batch_last_valid * 0.5
+            assert math.isclose(fake.far.command_a, want, rel_tol=1e-6, abs_tol=1e-9)
+    finally:
+        fake.close()
+        host.close()
+        intruder.close()
+    print(f"\nfake target fuzz: {sent} datagrams, rejects {fake.rejects}, valid {expected['ok']}")
+    for reason in ("size", "magic", "version", "type", "crc", "sequence", "sender"):
+        assert fake.rejects[reason] == expected[reason] > 0, reason
