@@ -8,7 +8,9 @@ codes (0 ok, 2 bad usage or config, 1 runtime failure).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -44,8 +46,12 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message}")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser with every available subcommand registered."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every available subcommand registered, or just ``only``.
+
+    Registering one command imports only its module: a restarted daemon must not pay
+    for the identification or campaign tools' imports before its first tick.
+    """
     parser = _Parser(
         prog="seatctl",
         description="Controller daemon, simulator and commissioning tool for MR-damper "
@@ -53,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"seatctl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMANDS:
+    names = [only] if only is not None else list(COMMANDS)
+    for name in names:
         try:
             module = importlib.import_module(f"seatctl.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -74,8 +81,9 @@ def _normalise(argv: list[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
     args_list = _normalise(list(sys.argv[1:] if argv is None else argv))
+    chosen = args_list[0].replace("-", "_") if args_list else None
     try:
-        parser = build_parser()
+        parser = build_parser(chosen if chosen in COMMANDS else None)
         args = parser.parse_args(args_list)
         if not getattr(args, "handler", None):
             parser.print_help()
@@ -90,6 +98,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("seatctl: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (`seatctl ... | head`): not an error of ours.
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - replaces the closed pipe
+        return EXIT_OK
     except Exception as exc:  # a hardware fault or a bug: the safe stop already ran
         from hal.errors import HalError
 

@@ -27,7 +27,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from seatctl.config import EstimatorConfig
 from seatctl.jit import kernel
@@ -55,6 +54,28 @@ class EstimatorParams(NamedTuple):
     obs_b: NDArray[np.float64]
 
 
+def bilinear_biquad(
+    num: tuple[float, float, float], den: tuple[float, float, float], fs_hz: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Bilinear transform of (n0 s^2 + n1 s + n2) / (d0 s^2 + d1 s + d2), s = 2 fs (z-1)/(z+1).
+
+    Written out rather than taken from scipy.signal, whose import alone costs the daemon
+    about a second of start-up.
+
+    Returns
+    -------
+    b, a
+        Digital coefficients, normalised so that ``a[0] == 1``.
+    """
+    c = 2.0 * fs_hz
+    c2 = c * c
+    n0, n1, n2 = num
+    d0, d1, d2 = den
+    b = np.array([n0 * c2 + n1 * c + n2, 2.0 * (n2 - n0 * c2), n0 * c2 - n1 * c + n2])
+    a = np.array([d0 * c2 + d1 * c + d2, 2.0 * (d2 - d0 * c2), d0 * c2 - d1 * c + d2])
+    return b / a[0], a / a[0]
+
+
 def estimator_params(config: EstimatorConfig, period_s: float) -> EstimatorParams:
     """Discretise the estimator's filters for the control period.
 
@@ -67,8 +88,8 @@ def estimator_params(config: EstimatorConfig, period_s: float) -> EstimatorParam
     """
     fs = 1.0 / period_s
     w = 2.0 * math.pi * config.hp_corner_hz
-    g_b, g_a = signal.bilinear([1.0, 2.0 * w, 0.0], [1.0, 2.0 * w, w * w], fs)
-    h_b, h_a = signal.bilinear([0.0, 1.0, 2.0 * w], [1.0, 2.0 * w, w * w], fs)
+    g_b, g_a = bilinear_biquad((1.0, 2.0 * w, 0.0), (1.0, 2.0 * w, w * w), fs)
+    h_b, h_a = bilinear_biquad((0.0, 1.0, 2.0 * w), (1.0, 2.0 * w, w * w), fs)
     wc = 2.0 * math.pi * config.rel_crossover_hz
     # Critically damped observer: q^' = qd^ + l1 (q - q^), qd^' = a_rel + l2 (q - q^).
     l1, l2 = 2.0 * wc, wc * wc

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.integrate import cumulative_trapezoid
 
 from seatctl.errors import UsageError
 
@@ -234,6 +233,9 @@ def from_acceleration(
     if n < 3:
         raise UsageError(f"{name}: need at least 3 samples to integrate, got {n}")
     t = np.arange(n, dtype=np.float64) * period_s
+    # Imported here: scipy.integrate costs the daemon most of a second at start-up.
+    from scipy.integrate import cumulative_trapezoid
+
     vel = cumulative_trapezoid(a, dx=period_s, initial=0.0)
     disp = cumulative_trapezoid(vel, dx=period_s, initial=0.0)
     # Fit on t / t_end: a well-conditioned basis whatever the record length.

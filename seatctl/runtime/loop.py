@@ -183,12 +183,37 @@ class ControlDaemon:
         # Children (fake peers, load generators) must not speak for this service.
         self.notifier = SdNotifier(log=self.log, unset_environment=True)
         self.input_paced = config.runtime.pacing == "input"
+        self._warm_up()
         self.active = False
         self.ticks = 0
         self.refused: list[str] = []
         self.last_current_a = 0.0
         self.activated_monotonic_s = math.nan
         self.first_tick_monotonic_s = math.nan
+
+    def _warm_up(self) -> None:
+        # The first call of a cached kernel loads its machine code (tens of ms); do it on
+        # scratch copies now, not on the first tick of the run.
+        cp = self.controller.params
+        control_tick(
+            self.est_params,
+            self.est_state.copy(),
+            cp,
+            self.controller.state.copy(),
+            self.wd_params,
+            self.wd_state.copy(),
+            True,
+            False,
+            0.0,
+            0.0,
+            0.0,
+            False,
+            False,
+            self.estimate.copy(),
+            self.controller.record.copy(),
+        )
+        total_trips(self.wd_state)
+        is_latched(self.wd_state)
 
     # -- lifecycle -------------------------------------------------------------------
     def activate(self) -> None:

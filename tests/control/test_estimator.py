@@ -75,3 +75,15 @@ def test_accelerometer_bias_keeps_displacement_estimates_within_5mm_over_10_minu
     error = trace.channel("est_x") - x_true
     assert np.abs(error[-60000:]).max() < 0.008
     assert abs(error[-60000:].mean()) < 0.001
+
+
+def test_bilinear_biquad_matches_scipy() -> None:
+    from scipy import signal
+
+    from seatctl.control.estimator import bilinear_biquad
+
+    num, den = (0.3, 2.0, 5.0), (1.0, 1.5, 40.0)
+    b, a = bilinear_biquad(num, den, 1000.0)
+    b_ref, a_ref = signal.bilinear(num, den, 1000.0)
+    assert b == pytest.approx(b_ref, rel=1e-12, abs=1e-15)
+    assert a == pytest.approx(a_ref, rel=1e-12, abs=1e-15)
