@@ -103,3 +103,18 @@ def test_tiny_tune_end_to_end(write_spec: Callable[..., Path], tmp_path: Path) -
     assert (out / "tune-report.md").read_text().count("| em") == 2
     rows = (out / "heldout.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * (2 + 3)  # header + scenarios x (default, tuned, 3 currents)
+
+
+@pytest.mark.slow
+def test_example_tune_beats_the_default_gains_on_held_out_scenarios(tmp_path: Path) -> None:
+    # Minutes on 2 cores; depends on the abcc law of the day, so it reports as it asserts.
+    spec = Path(__file__).resolve().parents[2] / "configs" / "tune-example.yaml"
+    out = tmp_path / "tune"
+    assert main(["tune", str(spec), "--out", str(out)]) == 0
+    overall = json.loads((out / "tune.json").read_text())["heldout"]["overall"]
+    print(
+        f"\nheld-out mean fw_rms: tuned {overall['tuned']['fw_rms']:.4f}, default "
+        f"{overall['default']['fw_rms']:.4f}, best constant current "
+        f"{overall['best_current_a']} A {overall['best_current']['fw_rms']:.4f}"
+    )
+    assert overall["tuned"]["fw_rms"] < overall["default"]["fw_rms"]
