@@ -106,6 +106,8 @@ class AmplifierPort(CurrentPort):
         self.enabled = False
         self.thermal_fault = False
         self.link_fault = False
+        # A dropped frame (as opposed to a lost link) clears with the next delivered one.
+        self._fault_is_drop = False
         self.board_fault = False
         self.measured_a = math.nan
         self.last_written_a = 0.0
@@ -137,12 +139,20 @@ class AmplifierPort(CurrentPort):
         try:
             delivered = self.link.send_setpoint(amps, self.amplifier.input_volts(amps), allowed)
         except HalError:
+            self._fault_is_drop = False
             self.mark_link_fault("link lost")
             raise
         if not delivered:
             # Not an exception: a dropped frame is survivable, and the host's watchdog trips
             # on status().fault within one tick, which is the safe state the rig needs.
+            if not self.link_fault:
+                self._fault_is_drop = True
             self.mark_link_fault("setpoint not delivered")
+        elif self.link_fault and self._fault_is_drop:
+            # The link carries frames again; the host watchdog re-arms only after its clean run.
+            _log.warning("amplifier_link_recovered")
+            self.link_fault = False
+            self._fault_is_drop = False
 
     def enable(self) -> None:
         """Raise E/S (takes effect with the next write; a link fault is cleared here)."""
@@ -153,10 +163,17 @@ class AmplifierPort(CurrentPort):
         """0 A and E/S low through the link; never raises."""
         self.enabled = False
         self.last_written_a = 0.0
-        try:
-            self.link.send_setpoint(0.0, self.amplifier.input_volts(0.0), False)
-        except Exception as exc:  # safe() is called on the way out of every failure
-            _log.warning("amplifier_safe_not_delivered", error=str(exc))
+        volts = self.amplifier.input_volts(0.0)
+        # Two tries: a full send queue drops one frame, not two in a row. If neither
+        # arrives, the far end's 50 ms heartbeat still takes it to 0 A.
+        for attempt in range(2):
+            try:
+                if self.link.send_setpoint(0.0, volts, False):
+                    return
+                _log.warning("amplifier_safe_not_delivered", attempt=attempt + 1)
+            except Exception as exc:  # safe() is called on the way out of every failure
+                _log.warning("amplifier_safe_not_delivered", attempt=attempt + 1, error=str(exc))
+                return
 
     def status(self) -> AmplifierStatus:
         """Enable state, thermal and link faults, measured current as last read back."""

@@ -24,6 +24,7 @@ import numpy as np
 
 from hal import AmplifierStatus, Backend, CurrentPort, Sample, SampleStatus, SensorPort
 from seatctl.config import Config
+from seatctl.control.estimator import offset_window_ticks
 from seatctl.excitation import BaseMotion, make_excitation
 from seatctl.model.plant import (
     IA,
@@ -58,12 +59,16 @@ class SimulatedSeat:
         otherwise the platform holds still after it.
     """
 
-    def __init__(self, config: Config, motion: BaseMotion | None = None,
-                 rest_ticks: int | None = None, repeat: bool = True) -> None:
+    def __init__(
+        self,
+        config: Config,
+        motion: BaseMotion | None = None,
+        rest_ticks: int | None = None,
+        repeat: bool = True,
+    ) -> None:
         period_s = config.runtime.period_s
         self.period_s = period_s
-        self.motion = motion if motion is not None else make_excitation(config.excitation,
-                                                                        period_s)
+        self.motion = motion if motion is not None else make_excitation(config.excitation, period_s)
         self._zdd = np.ascontiguousarray(self.motion.zdd)
         self._n_motion = len(self._zdd) - 1
         self._params = plant_params(config.plant, period_s)
@@ -71,8 +76,11 @@ class SimulatedSeat:
         self._noise = NoiseStream(noise_seed(config))
         self._noise_block = np.zeros((0, 3))
         self._noise_pos = 0
-        self.rest_ticks = (rest_ticks if rest_ticks is not None
-                           else int(round(config.estimator.offset_window_s / period_s)))
+        self.rest_ticks = (
+            rest_ticks
+            if rest_ticks is not None
+            else offset_window_ticks(config.estimator, period_s)
+        )
         self.repeat = repeat
         self.state = np.zeros(3)
         self.history = np.zeros(command_history_size(self._params))
@@ -112,16 +120,27 @@ class SimulatedSeat:
             acc_base = self._zdd_at(k)
             q = float(self.state[Q])
         measure(acc_seat, acc_base, q, self._noise_row(), self._sensor_params, self._meas)
-        return float(self._meas[0]), float(self._meas[1]), float(self._meas[2]), float(
-            self.state[IA])
+        return (
+            float(self._meas[0]),
+            float(self._meas[1]),
+            float(self._meas[2]),
+            float(self.state[IA]),
+        )
 
     def apply(self, current_a: float) -> None:
         """Hold ``current_a`` for one tick and advance the seat."""
         self.last_current_a = current_a
         k = self.motion_tick
         if k >= 0:
-            plant_step(self.state, self.history, k, current_a, self._zdd_at(k),
-                       self._zdd_at(k + 1), self._params)
+            plant_step(
+                self.state,
+                self.history,
+                k,
+                current_a,
+                self._zdd_at(k),
+                self._zdd_at(k + 1),
+                self._params,
+            )
         self.tick += 1
 
 
@@ -140,9 +159,15 @@ class SimSensorPort(SensorPort):
             return None
         self._last_seq = seq
         acc_seat, acc_base, rel_disp, i_actual = self._seat.measure()
-        return Sample(seq=seq, t=seq * self._seat.period_s, acc_seat=acc_seat,
-                      acc_base=acc_base, rel_disp=rel_disp, i_meas=i_actual,
-                      status=self.status_bits)
+        return Sample(
+            seq=seq,
+            t=seq * self._seat.period_s,
+            acc_seat=acc_seat,
+            acc_base=acc_base,
+            rel_disp=rel_disp,
+            i_meas=i_actual,
+            status=self.status_bits,
+        )
 
 
 class SimCurrentPort(CurrentPort):
@@ -189,8 +214,12 @@ class SimCurrentPort(CurrentPort):
             self._log = None
 
     def status(self) -> AmplifierStatus:
-        return AmplifierStatus(enabled=self.enabled, thermal_fault=self.thermal_fault,
-                               fault=False, measured_a=self._seat.last_current_a)
+        return AmplifierStatus(
+            enabled=self.enabled,
+            thermal_fault=self.thermal_fault,
+            fault=False,
+            measured_a=self._seat.last_current_a,
+        )
 
 
 class SimBackend(Backend):
@@ -209,8 +238,11 @@ class SimBackend(Backend):
         """Build from a :class:`seatctl.config.Config`; ``motion``/``repeat`` optional."""
         if not isinstance(config, Config):
             raise TypeError("the sim backend needs a seatctl Config")
-        return cls(SimulatedSeat(config, motion=options.get("motion"),
-                                 repeat=bool(options.get("repeat", True))))
+        return cls(
+            SimulatedSeat(
+                config, motion=options.get("motion"), repeat=bool(options.get("repeat", True))
+            )
+        )
 
     @property
     def sensors(self) -> SimSensorPort:
@@ -241,5 +273,3 @@ class SimBackend(Backend):
         """The amplifier reports (or clears) a thermal shutdown."""
         self._current.thermal_fault = active
         self._sensors.status_bits = int(SampleStatus.AMPLIFIER_THERMAL) if active else 0
-
-

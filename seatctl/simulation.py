@@ -28,6 +28,7 @@ from seatctl.control.estimator import (
     estimator_params,
     ideal_estimate,
     new_estimator_state,
+    offset_window_ticks,
 )
 from seatctl.control.params import (
     RECORD_NAMES,
@@ -79,11 +80,6 @@ CHANNELS: tuple[str, ...] = (
 )
 _C = {name: i for i, name in enumerate(CHANNELS)}
 _REC0 = _C[RECORD_NAMES[0]]
-
-
-def activation_ticks(config: Config) -> int:
-    """Ticks of the at-rest activation window in which sensor offsets are measured."""
-    return int(round(config.estimator.offset_window_s / config.runtime.period_s))
 
 
 @kernel
@@ -208,7 +204,7 @@ def simulate_trace(
     n = len(motion.t) - 1
     pp = plant_params(config.plant, period_s)
     cp = controller_params(config)
-    n_rest = activation_ticks(config)
+    n_rest = offset_window_ticks(config.estimator, period_s)
     noise = NoiseStream(noise_seed(config)).draw(n_rest + n)
     plant = np.zeros(3)
     history = np.zeros(command_history_size(pp))

@@ -37,7 +37,9 @@ def register(sub: Any) -> None:
         "the base column to acc_base; rel_disp and i_cmd/current are used when present; "
         "the rate comes from a uniform t column [s] or --fs.",
     )
-    parser.add_argument("file", metavar="FILE", help="recording (.csv, or .h5 from seatctl run --record)")
+    parser.add_argument(
+        "file", metavar="FILE", help="recording (.csv, or .h5 from seatctl run --record)"
+    )
     parser.add_argument(
         "--column", metavar="NAME", default=None, help="seat acceleration column (m/s^2)"
     )

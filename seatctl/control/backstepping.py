@@ -120,7 +120,6 @@ def backstepping_step(
     x, xd, z, zd, q, qd = est[EST_X], est[EST_XD], est[EST_Z], est[EST_ZD], est[EST_Q], est[EST_QD]
     m = p.model
     x1r, x2r, dx2r = reference_outputs(state, z, zd, p.ref)
-    z_now, zd_now = z, zd
     if compensator == COMP_PREDICTIVE:
         tau = p.tau_c_ticks * p.period_s
         acc_seat = est[EST_ACC_SEAT]
@@ -130,8 +129,6 @@ def backstepping_step(
         xd = xd + tau * acc_seat
         q = q + tau * qd + half_tau2 * acc_rel
         qd = qd + tau * acc_rel
-        z = x - q
-        zd = xd - qd
         x1r = x1r + tau * x2r + half_tau2 * dx2r
         x2r = x2r + tau * dx2r
     e1 = x - x1r
@@ -159,6 +156,10 @@ def backstepping_step(
     if theta_next == theta_next:  # a NaN estimate must not poison theta^ for good
         state[THETA_HAT] = theta_next
 
+    if not math.isfinite(u):
+        # The inverse model would quietly turn this into 0 A (and the bias into 0.2 A);
+        # the watchdog must see it, trip and reset the controller and the estimator.
+        return math.nan
     x_d = m.r_d * q
     v_d = m.r_d * qd
     f_zero = damper_force(0.0, x_d, v_d, m.damper)
@@ -174,7 +175,7 @@ def backstepping_step(
         state[RING_POS] = (pos + 1) % n_mem
 
     # The reference model lives in the present: it is driven by the measured base motion.
-    reference_advance(state, z_now, zd_now, p.ref, p.period_s)
+    reference_advance(state, z, zd, p.ref, p.period_s)
 
     rec[REC_FORCE] = u
     rec[REC_X1R] = x1r

@@ -125,11 +125,27 @@ def _biquad(
     return y
 
 
+def offset_window_ticks(config: EstimatorConfig, period_s: float) -> int:
+    """Ticks of the at-rest activation window in which sensor offsets are measured."""
+    return int(round(config.offset_window_s / period_s))
+
+
+@kernel
+def estimator_reset(state: NDArray[np.float64]) -> None:
+    """Every filter back to rest; the offsets measured at activation are kept."""
+    state[_G_SEAT:] = 0.0
+
+
 @kernel
 def estimator_calibrate(
     state: NDArray[np.float64], acc_seat: float, acc_base: float, rel_disp: float
 ) -> None:
-    """Accumulate one at-rest sample towards the sensor offsets (activation)."""
+    """Accumulate one at-rest sample towards the sensor offsets (activation).
+
+    A non-finite sample is left out: one bad value must not become a permanent offset.
+    """
+    if not (math.isfinite(acc_seat) and math.isfinite(acc_base) and math.isfinite(rel_disp)):
+        return
     state[_SUM_SEAT] += acc_seat
     state[_SUM_BASE] += acc_base
     state[_SUM_RD] += rel_disp

@@ -155,8 +155,9 @@ def plant_step(
         qd += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         ia += h / 6.0 * (k1i + 2.0 * k2i + 2.0 * k3i + k4i)
     if not p.lag_s > 0.0:
-        # Without a lag the actual current is the delayed command itself.
-        ia = delayed_command(history, tick, 1.0, p)
+        # Without a lag the actual current is the delayed command itself, as held over the
+        # tick just integrated (the left limit at its end).
+        ia = delayed_command(history, tick, 1.0 - 1e-6, p)
     state[Q], state[QD], state[IA] = q, qd, ia
 
 

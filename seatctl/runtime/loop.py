@@ -13,7 +13,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -36,6 +36,7 @@ from seatctl.control.estimator import (
     estimator_finish_calibration,
     estimator_params,
     new_estimator_state,
+    offset_window_ticks,
 )
 from seatctl.control.params import RECORD_NAMES, RECORD_SIZE
 from seatctl.errors import ConfigError
@@ -216,32 +217,58 @@ class ControlDaemon:
         is_latched(self.wd_state)
 
     # -- lifecycle -------------------------------------------------------------------
-    def activate(self) -> None:
-        """Open the link, measure sensor offsets at rest with 0 A, enable the amplifier."""
+    @contextmanager
+    def realtime_section(self) -> Iterator[None]:
+        """Real-time settings for the loop thread, asked for before activation.
+
+        SCHED_FIFO, affinity, mlockall and the gc freeze are set up here, before the
+        amplifier is enabled: set up later, between enable and the first tick, they could
+        stall the 0 A stream past the far end's 50 ms heartbeat.
+        """
+        rt = self.config.runtime
+        self.refused = apply_realtime(rt.rt_priority, rt.cpu, rt.lock_memory, self.log)
+        # The recorder's writer thread shares the GIL: hand it back within half a tick
+        # instead of CPython's default 5 ms, or a wake-up can wait for the writer.
+        previous_switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(previous_switch, rt.period_s / 2))
+        try:
+            with frozen_gc() if rt.freeze_gc else nullcontext():
+                yield
+        finally:
+            sys.setswitchinterval(previous_switch)
+
+    def activate(self, stop: StopFlag | None = None) -> None:
+        """Open the link, measure sensor offsets at rest with 0 A, enable the amplifier.
+
+        A stop asked for during the offset window ends activation before anything is
+        enabled.
+        """
         self.backend.open()
         self.active = True
         current = self.backend.current
         current.safe()
-        rest_ticks = int(
-            round(self.config.estimator.offset_window_s / self.config.runtime.period_s)
-        )
+        rest_ticks = offset_window_ticks(self.config.estimator, self.config.runtime.period_s)
         sensors = self.backend.sensors
         timeout = self._read_timeout()
         self.scheduler.start()
         seen = 0
         # Bounded: a dead link must not hang activation forever.
         for _ in range(rest_ticks * 4 + 1000):
-            if seen >= rest_ticks:
+            if seen >= rest_ticks or (stop is not None and stop):
                 break
             if not self.input_paced:
                 self.scheduler.wait()
             sample = sensors.read(timeout)
-            if sample is not None:
+            if sample is not None and all(
+                math.isfinite(v) for v in (sample.acc_seat, sample.acc_base, sample.rel_disp)
+            ):
                 estimator_calibrate(
                     self.est_state, sample.acc_seat, sample.acc_base, sample.rel_disp
                 )
                 seen += 1
             current.write(0.0)
+        if stop is not None and stop:
+            return
         if seen < rest_ticks:
             raise HalError(f"only {seen} of {rest_ticks} samples arrived during activation")
         estimator_finish_calibration(self.est_state)
@@ -256,14 +283,18 @@ class ControlDaemon:
         )
 
     def deactivate(self) -> None:
-        """0 A and amplifier disabled, through the driver; safe to call twice."""
+        """0 A and amplifier disabled, through the driver; safe to call twice.
+
+        If the driver's ``safe()`` raises, the daemon stays marked active (so a second
+        call tries again) and :meth:`close` makes the backend safe once more.
+        """
         if not self.active:
             return
-        self.active = False
         try:
             self.backend.current.safe()
-        finally:
+            self.active = False
             self.last_current_a = 0.0
+        finally:
             self.notifier.stopping()
 
     def close(self) -> None:
@@ -298,20 +329,10 @@ class ControlDaemon:
             Called after each tick's write (tests and fault drills inject faults here).
         """
         rt = self.config.runtime
-        self.refused = apply_realtime(rt.rt_priority, rt.cpu, rt.lock_memory, self.log)
         status_every = max(1, int(rt.status_interval_s / rt.period_s))
         ping_s = self.notifier.ping_interval_s()
         ping_every = max(1, int(ping_s / rt.period_s)) if ping_s else 0
-        gc_guard = frozen_gc() if rt.freeze_gc else _no_gc_guard()
-        # The recorder's writer thread shares the GIL: hand it back within half a tick
-        # instead of CPython's default 5 ms, or a wake-up can wait for the writer.
-        previous_switch = sys.getswitchinterval()
-        sys.setswitchinterval(min(previous_switch, rt.period_s / 2))
-        try:
-            with gc_guard:
-                return self._loop(max_ticks, stop, tick_hook, status_every, ping_every)
-        finally:
-            sys.setswitchinterval(previous_switch)
+        return self._loop(max_ticks, stop, tick_hook, status_every, ping_every)
 
     def _loop(
         self,
@@ -339,6 +360,8 @@ class ControlDaemon:
         nan = math.nan
         scheduler.start()
         tick = 0
+        last_seq = -1
+        last_compute_s = 0.0
         while max_ticks is None or tick < max_ticks:
             if stop:
                 return stop.reason or "stop"
@@ -354,13 +377,19 @@ class ControlDaemon:
             if sample is not None:
                 acc_seat, acc_base, rel_disp = sample.acc_seat, sample.acc_base, sample.rel_disp
                 amplifier_fault = bool(sample.status & _AMPLIFIER_FAULT_BITS)
+                if self.input_paced and last_seq >= 0 and sample.seq > last_seq + 1:
+                    # Paced by the target, falling behind shows as samples it sent that we
+                    # never served.
+                    missed = sample.seq - last_seq - 1
+                last_seq = sample.seq
             else:
                 acc_seat = acc_base = rel_disp = nan
             status = current_port.status()
             if status.thermal_fault or status.fault:
                 amplifier_fault = True
-            latched = is_latched(wd_state)
-            backend.report_host_state(latched, total_trips(wd_state))
+            # A loop that keeps computing for longer than a period is late every tick even
+            # when the skip-ahead scheduler reports no missed slot on some of them.
+            overrun = missed > 0 or last_compute_s > period_s
             current = control_tick(
                 ep,
                 est_state,
@@ -373,13 +402,17 @@ class ControlDaemon:
                 acc_seat,
                 acc_base,
                 rel_disp,
-                missed > 0,
+                overrun,
                 amplifier_fault,
                 est,
                 rec,
             )
+            latched = is_latched(wd_state)
+            # After the tick: the command that carries a fresh trip already says so.
+            backend.report_host_state(latched, total_trips(wd_state))
             current_port.write(current)
             compute_s = perf() - t_read
+            last_compute_s = compute_s
             self.last_current_a = current
             timing.record(wake_latency_s, compute_s, missed)
             if fresh:
@@ -427,11 +460,6 @@ class ControlDaemon:
             f"overruns={self.timing.overruns} trips={sum(trips.values())} "
             f"i={self.last_current_a:.2f}A"
         )
-
-
-@contextmanager
-def _no_gc_guard() -> Iterator[None]:
-    yield
 
 
 def run_daemon(
@@ -500,11 +528,15 @@ def run_daemon(
     max_ticks = None if duration_s is None else int(round(duration_s / period_s))
     stopped_by = "error"
     start = time.monotonic()
-    guard = stop_on_signals(stop) if handle_signals else _no_gc_guard()
+    guard = stop_on_signals(stop) if handle_signals else nullcontext()
     with guard:
         try:
-            daemon.activate()
-            stopped_by = daemon.run(max_ticks, stop, tick_hook)
+            with daemon.realtime_section():
+                daemon.activate(stop)
+                if stop:
+                    stopped_by = stop.reason or "stop"
+                else:
+                    stopped_by = daemon.run(max_ticks, stop, tick_hook)
         finally:
             try:
                 daemon.deactivate()

@@ -10,12 +10,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.control.controller import controller_reset, controller_step
-from seatctl.control.estimator import EstimatorParams, estimator_step
+from seatctl.control.estimator import EstimatorParams, estimator_reset, estimator_step
 from seatctl.control.params import ControllerParams
 from seatctl.jit import kernel
 from seatctl.runtime.watchdog import (
     LAST_COMMAND,
     WatchdogParams,
+    sample_in_range,
     watchdog_step,
     watchdog_wants_reset,
 )
@@ -58,17 +59,23 @@ def control_tick(
     est, rec
         Estimate and controller record, written in place.
     """
-    if fresh:
+    if fresh and sample_in_range(wp, acc_seat, acc_base, rel_disp):
         if not ideal:
             estimator_step(est_state, acc_seat, acc_base, rel_disp, ep, est)
         command = controller_step(cp, ctrl_state, est, rec)
     else:
-        # No new data: hold the last command until the watchdog declares the data stale.
+        # No usable data: hold the last command until the watchdog declares the data stale
+        # (or, for a NaN or implausible sample, trips at once). Such a sample never reaches
+        # the estimator: one NaN there would poison every filter state for good.
         command = wd_state[LAST_COMMAND]
     wd_state[LAST_COMMAND] = command if command == command else 0.0
     current = watchdog_step(
         wd_state, wp, fresh, acc_seat, acc_base, rel_disp, command, overrun, amplifier_fault
     )
     if watchdog_wants_reset(wd_state):
+        # A non-finite command means a state went bad: start the filters and the law over
+        # (the sensor offsets measured at activation are kept).
         controller_reset(cp, ctrl_state)
+        if not ideal:
+            estimator_reset(est_state)
     return current

@@ -73,6 +73,16 @@ def clamp_current(command_a: float, i_max_a: float) -> float:
 
 
 @kernel
+def sample_in_range(p: WatchdogParams, acc_seat: float, acc_base: float, rel_disp: float) -> bool:
+    """Finite and within the plausible limits (|a| <= acc_limit, |q| <= the stroke)."""
+    return (
+        abs(acc_seat) <= p.acc_limit
+        and abs(acc_base) <= p.acc_limit
+        and abs(rel_disp) <= p.rel_disp_limit
+    )  # comparisons with NaN are False
+
+
+@kernel
 def _trip(state: NDArray[np.float64], reason: int) -> None:
     # Count the onset of a fault, not every tick it lasts.
     if state[_ACTIVE] != reason:
@@ -133,11 +143,7 @@ def watchdog_step(
         fault = REASON_STALE
     elif state[_OVERRUNS] >= p.overrun_limit:
         fault = REASON_OVERRUN
-    elif fresh and not (
-        abs(acc_seat) <= p.acc_limit
-        and abs(acc_base) <= p.acc_limit
-        and abs(rel_disp) <= p.rel_disp_limit
-    ):
+    elif fresh and not sample_in_range(p, acc_seat, acc_base, rel_disp):
         fault = REASON_OUT_OF_RANGE  # also catches NaN samples
     elif not math.isfinite(command_a):
         fault = REASON_NONFINITE
@@ -182,8 +188,3 @@ def trip_counts(state: NDArray[np.float64]) -> dict[str, int]:
 def is_latched(state: NDArray[np.float64]) -> bool:
     """The watchdog is holding 0 A until a clean run re-arms it."""
     return bool(state[_LATCHED] != 0.0)
-
-
-def active_reason(state: NDArray[np.float64]) -> str:
-    """The fault present on the last tick ('none' when clean)."""
-    return REASON_NAMES[int(state[_ACTIVE])]

@@ -110,3 +110,40 @@ def test_lost_link_raises_from_write_but_never_from_safe() -> None:
     assert port.status().fault
     port.safe()  # must not raise
     port.safe()
+
+
+def test_a_dropped_frame_heals_after_one_delivered_zero_frame() -> None:
+    # One refused CAN frame must not hold the amplifier off for the rest of the run: the
+    # port sends 0 A while faulted, and the host watchdog's 20-tick re-arm decides.
+    port, link = make_port()
+    port.enable()
+    link.deliver = False
+    port.write(1.0)
+    assert port.status().fault
+    link.deliver = True
+    port.write(1.0)
+    assert link.sent[-1][0] == 0.0  # still faulted on this write: 0 A, E/S low
+    assert not port.status().fault
+    port.write(1.0)
+    assert link.sent[-1][0] == pytest.approx(1.0)
+
+
+def test_a_lost_link_stays_faulted_until_enabled_again() -> None:
+    port, link = make_port()
+    port.enable()
+    link.lost = True
+    with pytest.raises(HalConnectionError):
+        port.write(1.0)
+    link.lost = False
+    port.write(1.0)
+    port.write(1.0)
+    assert port.status().fault
+    assert all(sent[0] == 0.0 for sent in link.sent)
+
+
+def test_safe_tries_again_when_its_frame_is_refused() -> None:
+    port, link = make_port()
+    port.enable()
+    link.deliver = False
+    port.safe()
+    assert link.sent[-2:] == [(0.0, 0.0, False), (0.0, 0.0, False)]

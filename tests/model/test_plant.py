@@ -56,7 +56,9 @@ def test_transport_delay_shifts_the_actual_current_by_tau_p() -> None:
     trace = simulate_trace(config, ideal_sensors=True)
     cmd, actual = trace.channel("i_cmd"), trace.channel("i_actual")
     lag = 40  # ticks of 1 ms
-    assert np.allclose(actual[lag + 1 :], cmd[1:-lag], atol=1e-12)
+    # i_actual at tick k is the coil current over tick k - 1, i.e. the command of
+    # tick k - 1 - lag.
+    assert np.array_equal(actual[lag + 1 :], cmd[: -(lag + 1)])
 
 
 def test_seat_without_excitation_or_offset_force_stays_at_rest() -> None:
@@ -73,3 +75,19 @@ def test_seat_without_excitation_or_offset_force_stays_at_rest() -> None:
     trace = simulate_trace(config, ideal_sensors=True)
     assert np.abs(trace.channel("rel_disp")).max() == 0.0
     assert np.abs(trace.channel("acc_seat")).max() == 0.0
+
+
+def test_without_delay_or_lag_the_actual_current_is_the_last_command() -> None:
+    config = load_config(
+        None,
+        [
+            "controller.name=skyhook",
+            "excitation.name=harmonic",
+            "excitation.duration_s=2",
+            "plant.current_lag_s=0",
+            "plant.delay_s=0",
+        ],
+    )
+    trace = simulate_trace(config, ideal_sensors=True)
+    cmd, actual = trace.channel("i_cmd"), trace.channel("i_actual")
+    assert np.array_equal(actual[1:], cmd[:-1])
