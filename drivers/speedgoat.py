@@ -157,9 +157,10 @@ class UdpSensorPort(SensorPort):
                 return
             except OSError:
                 # ECONNREFUSED and friends: an ICMP error for an earlier send, reported on
-                # this socket; nothing to read, and the link may well be fine.
+                # this socket; nothing to read, and the link may well be fine. One per read:
+                # a persistent error must not spin the tick.
                 counters["rx_errors"] += 1
-                continue
+                return
             packet = self._accept(data, sender)
             if packet is not None:
                 pending.append(packet)
@@ -253,9 +254,19 @@ class UdpCommandLink:
             sock.sendto(pack_command(packet), backend.peer)
         except OSError as exc:
             backend.counts["tx_errors"] += 1
-            if backend.counts["tx_errors"] == 1 or exc.errno not in (errno.ECONNREFUSED,):
-                _log.warning("udp_send_failed", error=str(exc), peer=backend.peer)
-            return True
+            errors = backend.counts["tx_errors"]
+            # Logged on the 1st, 10th, 100th, ... failure: never once per tick (a pulled
+            # cable fails every send at 1 kHz).
+            if errors & (errors - 1) == 0 or math.log10(errors).is_integer():
+                _log.warning(
+                    "udp_send_failed",
+                    error=str(exc),
+                    peer=backend.peer,
+                    errno=exc.errno,
+                    failures=errors,
+                )
+            # Refused means no target is listening yet: nothing was lost on the wire.
+            return exc.errno == errno.ECONNREFUSED
         backend.counts["tx_ok"] += 1
         return True
 

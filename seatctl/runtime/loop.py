@@ -79,6 +79,7 @@ RECORD_CHANNELS: tuple[str, ...] = (
 _COL = {name: i for i, name in enumerate(RECORD_CHANNELS)}
 
 _AMPLIFIER_FAULT_BITS = int(SampleStatus.AMPLIFIER_THERMAL | SampleStatus.AMPLIFIER_FAULT)
+_SENSOR_FAULT_BIT = int(SampleStatus.SENSOR_FAULT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -376,6 +377,10 @@ class ControlDaemon:
             amplifier_fault = False
             if sample is not None:
                 acc_seat, acc_base, rel_disp = sample.acc_seat, sample.acc_base, sample.rel_disp
+                if sample.status & _SENSOR_FAULT_BIT:
+                    # The source says these values are bad: the watchdog trips on them as
+                    # implausible, and they never reach the estimator.
+                    acc_seat = acc_base = rel_disp = nan
                 amplifier_fault = bool(sample.status & _AMPLIFIER_FAULT_BITS)
                 if self.input_paced and last_seq >= 0 and sample.seq > last_seq + 1:
                     # Paced by the target, falling behind shows as samples it sent that we

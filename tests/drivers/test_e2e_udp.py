@@ -37,6 +37,33 @@ def _run_has_backend_option() -> bool:
 def test_closed_loop_over_udp_matches_the_virtual_clock_simulation(tmp_path: Path) -> None:
     if not _run_has_backend_option():
         pytest.skip("`seatctl run --backend` is not available in this checkout yet")
+    # This VM has no real-time kernel: if the host or the fake lost slots to the
+    # hypervisor, the dynamics were perturbed by the machine, not by the link. Such a run
+    # may be repeated once; a miss without lost slots, or a second miss, fails.
+    first = _closed_loop_attempt(tmp_path / "first")
+    if first.ok or not first.lost_slots:
+        first.check()
+        return
+    print(f"\nfirst attempt lost slots ({first.lost_slots}); repeating once")
+    _closed_loop_attempt(tmp_path / "second").check()
+
+
+class _Attempt:
+    def __init__(self, errors: dict[str, float], lost_slots: int) -> None:
+        self.errors = errors
+        self.lost_slots = lost_slots
+
+    @property
+    def ok(self) -> bool:
+        return all(abs(e) <= TOLERANCE for e in self.errors.values())
+
+    def check(self) -> None:
+        for k, e in self.errors.items():
+            assert abs(e) <= TOLERANCE, f"{k}: {e * 100:+.2f} %"
+
+
+def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
+    tmp_path.mkdir(parents=True, exist_ok=True)
     host_port, target_port = free_udp_port(), free_udp_port()
     link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
             "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
@@ -85,8 +112,8 @@ def test_closed_loop_over_udp_matches_the_virtual_clock_simulation(tmp_path: Pat
     print(
         f"  fake skipped slots {summary['skipped_slots']}, max late {summary['max_late_s']:.4f} s"
     )
-    for k in METRICS:
-        assert abs(errors[k]) <= TOLERANCE, f"{k}: {errors[k] * 100:+.2f} %"
+    lost = int(summary["skipped_slots"]) + int(real["backend_counters"].get("rx_superseded", 0))
+    return _Attempt(errors, lost)
 
 
 class _LockstepPort:

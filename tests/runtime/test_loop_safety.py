@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from drivers.sim import SimBackend
-from hal import Sample
+from hal import Sample, SampleStatus
 from seatctl.config import load_config
 from seatctl.control.controller import Controller
 from seatctl.control.estimator import (
@@ -85,8 +85,9 @@ class _SlowWrite:
 
 
 def test_compute_longer_than_a_period_every_tick_reaches_the_overrun_trip() -> None:
-    config = load_config(None, ["controller.name=passive", "controller.passive_current_a=1.0",
-                                "runtime.clock=virtual", "estimator.offset_window_s=0.01"])  # fmt: skip
+    overrides = ["controller.name=passive", "controller.passive_current_a=1.0",
+                 "runtime.clock=virtual", "estimator.offset_window_s=0.01"]  # fmt: skip
+    config = load_config(None, overrides)
     backend = SimBackend.from_config(config)
     slow = _SlowWrite(backend, 1.5 * config.runtime.period_s)
     result = run_daemon(config, duration_s=0.05, backend=backend, handle_signals=False)
@@ -124,3 +125,29 @@ def test_sample_dataclass_is_what_the_sim_backend_hands_out() -> None:
     sample = backend.sensors.read(0.0)
     assert isinstance(sample, Sample)
     assert backend.sensors.read(0.0) is None  # never the same sample twice
+
+
+def test_samples_flagged_faulty_by_their_source_force_zero_current() -> None:
+    overrides = ["controller.name=passive", "controller.passive_current_a=1.0",
+                 "runtime.clock=virtual"]  # fmt: skip
+    config = load_config(None, overrides)
+    backend = SimBackend.from_config(config)
+    writes: list[float] = []
+    original = backend.current.write
+
+    def write(current_a: float) -> None:
+        writes.append(current_a)
+        original(current_a)
+
+    backend.current.write = write  # type: ignore[method-assign]
+
+    def hook(tick: int) -> None:
+        if tick == 300:
+            backend.sensors.status_bits = int(SampleStatus.SENSOR_FAULT)
+
+    result = run_daemon(config, duration_s=0.4, backend=backend, tick_hook=hook,
+                        handle_signals=False)  # fmt: skip
+    assert result.watchdog_trips["out_of_range"] == 1
+    loop = writes[-400:]
+    assert loop[250] == 1.0
+    assert max(loop[301:]) == 0.0
