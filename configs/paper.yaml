@@ -65,6 +65,7 @@ controller:
   backoff_start_hz: 3.5    # abcc backs its current off above this relative-motion frequency
   backoff_end_hz: 5.0      # ... down to 0 A here
   backoff_window_s: 1.0
+  predict_filter_hz: 100.0 # abcc: low-pass of the accelerations it predicts with
   l1: 0.05
   l2: 0.03
   n1: 0.005

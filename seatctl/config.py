@@ -168,6 +168,9 @@ class ControllerConfig:
         5.0, lo=0.0, lo_open=True, doc="abcc: frequency at which it has backed off to 0 A"
     )
     backoff_window_s: float = fld(1.0, lo=0.01, doc="abcc: averaging time of that frequency")
+    predict_filter_hz: float = fld(
+        100.0, lo=0.1, hi=1e6, doc="abcc: low-pass of the accelerations it predicts with"
+    )
     l1: float = fld(0.05, lo=0.0)
     l2: float = fld(0.03, lo=0.0, lo_open=True)
     n1: float = fld(0.005, lo=0.0)

@@ -22,7 +22,9 @@ Two compensators:
 - ``predictive`` (``abcc``): the same idea, predicting where the seat will be when the
   current lands, but from what the sensors measure rather than from what was wished
   for: every state the law uses (seat, base, relative motion, reference) is carried
-  tau_c ahead with the measured accelerations held over the window
+  tau_c ahead with the measured accelerations (low-passed at ``predict_filter_hz``, so
+  that sensor noise carried tau ahead does not make the command chatter) held over the
+  window
   (x(t + tau) = x + tau x' + tau^2/2 x'', x'(t + tau) = x' + tau x''), and the force, the
   passive-force cancellation and the inverse model are all evaluated on that predicted
   state. S is then zero: the prediction already contains the force in the pipeline,
@@ -56,6 +58,8 @@ from seatctl.control.estimator import (
 from seatctl.control.params import (
     COMP_PAPER,
     COMP_PREDICTIVE,
+    LP_ACC_REL,
+    LP_ACC_SEAT,
     MS_REL_ACC,
     MS_REL_VEL,
     REC_E1,
@@ -122,8 +126,13 @@ def backstepping_step(
     x1r, x2r, dx2r = reference_outputs(state, z, zd, p.ref)
     if compensator == COMP_PREDICTIVE:
         tau = p.tau_c_ticks * p.period_s
-        acc_seat = est[EST_ACC_SEAT]
-        acc_rel = acc_seat - est[EST_ACC_BASE]
+        # Sensor noise on the accelerations, carried tau ahead, flips the predicted
+        # velocity's sign near reversals and makes the command chatter: low-pass them.
+        a = p.predict_alpha
+        state[LP_ACC_SEAT] += a * (est[EST_ACC_SEAT] - state[LP_ACC_SEAT])
+        state[LP_ACC_REL] += a * (est[EST_ACC_SEAT] - est[EST_ACC_BASE] - state[LP_ACC_REL])
+        acc_seat = state[LP_ACC_SEAT]
+        acc_rel = state[LP_ACC_REL]
         half_tau2 = 0.5 * tau * tau
         x = x + tau * xd + half_tau2 * acc_seat
         xd = xd + tau * acc_seat

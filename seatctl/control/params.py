@@ -28,7 +28,9 @@ COMP_NONE, COMP_PAPER, COMP_PREDICTIVE = 0, 1, 2
 THETA_HAT = REFERENCE_STATE_SIZE
 MS_REL_VEL = THETA_HAT + 1
 MS_REL_ACC = MS_REL_VEL + 1
-RING_POS = MS_REL_ACC + 1
+LP_ACC_SEAT = MS_REL_ACC + 1
+LP_ACC_REL = LP_ACC_SEAT + 1
+RING_POS = LP_ACC_REL + 1
 RING_START = RING_POS + 1
 
 #: What every controller writes to its record vector each tick.
@@ -59,6 +61,7 @@ class ControllerParams(NamedTuple):
     backoff_start_rad_s: float
     backoff_end_rad_s: float
     backoff_alpha: float
+    predict_alpha: float
     ref: ReferenceParams
     model: PlantParams
 
@@ -83,6 +86,7 @@ def controller_params(config: Config) -> ControllerParams:
         backoff_start_rad_s=2.0 * math.pi * c.backoff_start_hz,
         backoff_end_rad_s=2.0 * math.pi * c.backoff_end_hz,
         backoff_alpha=min(1.0, period_s / c.backoff_window_s),
+        predict_alpha=1.0 - math.exp(-2.0 * math.pi * c.predict_filter_hz * period_s),
         ref=reference_params(c),
         model=plant_params(config.plant, period_s),
     )
