@@ -25,7 +25,6 @@ Pacing works as on the UDP link: ``input`` blocks up to the timeout for a sensor
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Self
 
@@ -42,21 +41,15 @@ from drivers.can_protocol import (
     Setpoint,
     seq16_step,
 )
+from drivers.link_backend import LinkBackend
 from drivers.opa549 import OPA549, AmplifierPort
-from hal import (
-    Backend,
-    HalConfigurationError,
-    HalConnectionError,
-    Sample,
-    SampleStatus,
-    SensorPort,
-)
-from seatctl.config import I_MAX_HARD_LIMIT_A, CanConfig, Config
+from drivers.sensor_frame import to_sample
+from drivers.sequence import SequenceTracker
+from hal import HalConfigurationError, HalConnectionError, Sample, SampleStatus, SensorPort
+from seatctl.config import I_MAX_HARD_LIMIT_A, CanConfig
 
 _log = structlog.get_logger("drivers.can")
 
-#: Silence after which the sensor ``Seq`` is accepted afresh (a restarted board).
-RESYNC_AFTER_S = 0.050
 _LOG_EVERY = 1000
 
 COUNTER_KEYS = (
@@ -81,9 +74,8 @@ class CanSensorPort(SensorPort):
 
     def __init__(self, backend: CanBackend) -> None:
         self._backend = backend
-        self.seq = -1  # extended (unwrapped) sequence of the last accepted frame
-        self._last_seq16: int | None = None
-        self._last_rx_t = -math.inf
+        # The sample's seq is the unwrapped count: 16 bits wrap within a minute at 1 kHz.
+        self.sequence = SequenceTracker(seq16_step)
         self._status_alive: int | None = None
         self.status_bits = 0
 
@@ -127,17 +119,9 @@ class CanSensorPort(SensorPort):
         except Exception:
             backend.bump("reject_decode")
             return None
-        now = time.monotonic()
-        if self._last_seq16 is None or now - self._last_rx_t > RESYNC_AFTER_S:
-            step = 1
-        else:
-            step = seq16_step(frame.seq, self._last_seq16)
-            if step <= 0:
-                backend.counts["reject_sequence"] += 1
-                return None
-        self._last_seq16 = frame.seq
-        self._last_rx_t = now
-        self.seq += step
+        if not self.sequence.accept(frame.seq, time.monotonic()):
+            backend.counts["reject_sequence"] += 1
+            return None
         backend.counts["rx_ok"] += 1
         return frame
 
@@ -163,7 +147,7 @@ class CanSensorPort(SensorPort):
             When the bus cannot be read any more (the amplifier port is faulted first).
         """
         backend = self._backend
-        bus = backend.bus
+        bus = backend.transport
         blocking = backend.pacing == "input"
         deadline = time.monotonic() + timeout_s
         newest: SensorFrame | None = None
@@ -188,16 +172,8 @@ class CanSensorPort(SensorPort):
         if newest is None:
             backend.counts["read_timeouts"] += 1
             return None
-        port = backend.amplifier_port
-        return Sample(
-            seq=self.seq,
-            t=time.monotonic(),
-            acc_seat=newest.acc_seat,
-            acc_base=newest.acc_base,
-            rel_disp=newest.rel_disp,
-            i_meas=port.measured_a,
-            status=self.status_bits,
-        )
+        return to_sample(newest, self.sequence.extended, time.monotonic(),
+                         backend.amplifier_port.measured_a, self.status_bits)  # fmt: skip
 
 
 class CanSetpointLink:
@@ -211,7 +187,7 @@ class CanSetpointLink:
     def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> bool:
         """Encode and send one setpoint; False (counted, logged) when the bus refused it."""
         backend = self._backend
-        bus = backend.bus_or_none
+        bus = backend.transport_or_none
         if bus is None:
             raise HalConnectionError("can backend is not open")
         self.alive = (self.alive + 1) & 0xF
@@ -232,7 +208,7 @@ class CanSetpointLink:
         return True
 
 
-class CanBackend(Backend):
+class CanBackend(LinkBackend[can.BusABC]):
     """The ``can`` backend: the amplifier board on a python-can bus.
 
     Parameters
@@ -252,8 +228,7 @@ class CanBackend(Backend):
 
     def __init__(self, can_config: CanConfig, pacing: str, amplifier: OPA549,
                  i_max_a: float = I_MAX_HARD_LIMIT_A) -> None:  # fmt: skip
-        if pacing not in ("input", "clock"):
-            raise HalConfigurationError(f"pacing: expected input or clock, got {pacing!r}")
+        super().__init__(pacing, COUNTER_KEYS)
         self.config = can_config
         self.codec = BoardCodec(can_config.dbc)
         lo, hi = self.codec.signal_range(self.codec.setpoint, "AmpVolts")
@@ -262,12 +237,7 @@ class CanBackend(Backend):
                 f"backend.amplifier.v_max: {amplifier.v_max} V exceeds the DBC's AmpVolts "
                 f"range {lo}..{hi} V"
             )
-        self.pacing = pacing
         self.send_timeout_s = can_config.send_timeout_s
-        self.counts: dict[str, int] = dict.fromkeys(COUNTER_KEYS, 0)
-        self.host_safe = False
-        self.trips = 0
-        self._bus: can.BusABC | None = None
         self._sensors = CanSensorPort(self)
         self.link = CanSetpointLink(self)
         self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
@@ -276,34 +246,12 @@ class CanBackend(Backend):
     def from_config(cls, config: Any, **options: Any) -> Self:
         """Build from ``backend.can``, ``runtime.pacing`` (``pacing=`` overrides it),
         ``backend.amplifier`` and ``watchdog.i_max_a``."""
-        if not isinstance(config, Config):
-            raise HalConfigurationError("the can backend needs a seatctl Config")
-        return cls(
-            config.backend.can,
-            pacing=str(options.get("pacing", config.runtime.pacing)),
-            amplifier=OPA549(config.backend.amplifier),
-            i_max_a=config.watchdog.i_max_a,
-        )
+        cfg = cls.seatctl_config(config)
+        return cls(cfg.backend.can, **cls.amplifier_options(cfg, options))
 
     @property
     def sensors(self) -> CanSensorPort:
         return self._sensors
-
-    @property
-    def current(self) -> AmplifierPort:
-        return self.amplifier_port
-
-    @property
-    def bus(self) -> can.BusABC:
-        """The open bus (raises :class:`HalConnectionError` when closed)."""
-        if self._bus is None:
-            raise HalConnectionError("can backend is not open")
-        return self._bus
-
-    @property
-    def bus_or_none(self) -> can.BusABC | None:
-        """The bus if open."""
-        return self._bus
 
     def bump(self, key: str, **context: Any) -> None:
         """Count a fault and log its first occurrence and every ``_LOG_EVERY`` th."""
@@ -314,14 +262,14 @@ class CanBackend(Backend):
 
     def open(self) -> None:
         """Open the python-can bus the config names."""
-        if self._bus is not None:
+        if self._transport is not None:
             return
         cfg = self.config
         kwargs: dict[str, Any] = {"bitrate": cfg.bitrate}
         if cfg.interface == "socketcand":
             kwargs.update(host=cfg.host, port=cfg.port, tcp_tune=True)
         try:
-            self._bus = can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
+            self._transport = can.Bus(interface=cfg.interface, channel=cfg.channel, **kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise HalConnectionError(
                 f"backend.can: cannot open {cfg.interface} channel {cfg.channel!r}: {exc}"
@@ -331,19 +279,10 @@ class CanBackend(Backend):
     def close(self) -> None:
         """Send 0 A with E/S low, then shut the bus down."""
         self.amplifier_port.safe()
-        bus, self._bus = self._bus, None
+        bus, self._transport = self._transport, None
         if bus is not None:
             try:
                 bus.shutdown()
             except Exception as exc:  # close must leave, whatever the interface does
                 _log.warning("can_shutdown_failed", error=str(exc))
             _log.info("can_closed", **self.counters())
-
-    def counters(self) -> dict[str, int]:
-        """Receive, reject, error-frame, bus-off and send counters (module docstring)."""
-        return dict(self.counts)
-
-    def report_host_state(self, safe: bool, trips: int) -> None:
-        """``safe`` goes out as the setpoint's ``HostSafe`` bit."""
-        self.host_safe = safe
-        self.trips = trips

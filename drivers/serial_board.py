@@ -22,7 +22,6 @@ adapter instead of the board.
 from __future__ import annotations
 
 import contextlib
-import math
 import select
 import time
 from typing import Any, Self
@@ -31,7 +30,10 @@ import serial
 import structlog
 
 from drivers.can_protocol import seq16_step
+from drivers.link_backend import LinkBackend
 from drivers.opa549 import OPA549, AmplifierPort
+from drivers.sensor_frame import to_sample
+from drivers.sequence import SequenceTracker
 from drivers.serial_protocol import (
     FLAG_ENABLE,
     FLAG_HOST_SAFE,
@@ -41,19 +43,11 @@ from drivers.serial_protocol import (
     SetpointFrame,
     pack_setpoint,
 )
-from hal import (
-    Backend,
-    HalConfigurationError,
-    HalConnectionError,
-    Sample,
-    SampleStatus,
-    SensorPort,
-)
-from seatctl.config import I_MAX_HARD_LIMIT_A, Config
+from hal import HalConnectionError, Sample, SampleStatus, SensorPort
+from seatctl.config import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.serial_board")
 
-RESYNC_AFTER_S = 0.050
 _READ_CHUNK = 4096
 
 COUNTER_KEYS = (
@@ -75,22 +69,13 @@ class SerialSensorPort(SensorPort):
     def __init__(self, backend: SerialBackend) -> None:
         self._backend = backend
         self.decoder = FrameDecoder(TYPE_SENSORS)
-        self.seq = -1
-        self._last_seq16: int | None = None
-        self._last_rx_t = -math.inf
+        # The sample's seq is the unwrapped count: 16 bits wrap within a minute at 1 kHz.
+        self.sequence = SequenceTracker(seq16_step)
 
     def _accept(self, frame: SensorsFrame) -> bool:
-        now = time.monotonic()
-        if self._last_seq16 is None or now - self._last_rx_t > RESYNC_AFTER_S:
-            step = 1
-        else:
-            step = seq16_step(frame.seq, self._last_seq16)
-            if step <= 0:
-                self._backend.counts["reject_sequence"] += 1
-                return False
-        self._last_seq16 = frame.seq
-        self._last_rx_t = now
-        self.seq += step
+        if not self.sequence.accept(frame.seq, time.monotonic()):
+            self._backend.counts["reject_sequence"] += 1
+            return False
         self._backend.counts["rx_ok"] += 1
         return True
 
@@ -121,7 +106,7 @@ class SerialSensorPort(SensorPort):
             When the port has gone away.
         """
         backend = self._backend
-        port = backend.port
+        port = backend.transport
         frame = self._drain(port)
         if frame is None and backend.pacing == "input":
             deadline = time.monotonic() + timeout_s
@@ -145,15 +130,8 @@ class SerialSensorPort(SensorPort):
             measured_a=frame.i_meas,
             fault=bool(frame.status & SampleStatus.AMPLIFIER_FAULT),
         )
-        return Sample(
-            seq=self.seq,
-            t=time.monotonic(),
-            acc_seat=frame.acc_seat,
-            acc_base=frame.acc_base,
-            rel_disp=frame.rel_disp,
-            i_meas=frame.i_meas,
-            status=frame.status,
-        )
+        return to_sample(frame, self.sequence.extended, time.monotonic(), frame.i_meas,
+                         frame.status)  # fmt: skip
 
 
 class SerialSetpointLink:
@@ -167,7 +145,7 @@ class SerialSetpointLink:
     def send_setpoint(self, current_a: float, volts: float, enabled: bool) -> bool:
         """Write one frame; raises :class:`HalConnectionError` when the port is gone."""
         backend = self._backend
-        port = backend.port_or_none
+        port = backend.transport_or_none
         if port is None:
             raise HalConnectionError("serial backend is not open")
         self.seq = (self.seq + 1) & 0xFFFF
@@ -194,7 +172,7 @@ class SerialSetpointLink:
         return True
 
 
-class SerialBackend(Backend):
+class SerialBackend(LinkBackend[serial.Serial]):
     """The ``serial`` backend: the DAC board on a USB-serial port.
 
     Parameters
@@ -215,15 +193,9 @@ class SerialBackend(Backend):
 
     def __init__(self, port_name: str, baudrate: int, pacing: str, amplifier: OPA549,
                  i_max_a: float = I_MAX_HARD_LIMIT_A) -> None:  # fmt: skip
-        if pacing not in ("input", "clock"):
-            raise HalConfigurationError(f"pacing: expected input or clock, got {pacing!r}")
+        super().__init__(pacing, COUNTER_KEYS)
         self.port_name = port_name
         self.baudrate = baudrate
-        self.pacing = pacing
-        self.counts: dict[str, int] = dict.fromkeys(COUNTER_KEYS, 0)
-        self.host_safe = False
-        self.trips = 0
-        self._port: serial.Serial | None = None
         self._sensors = SerialSensorPort(self)
         self.link = SerialSetpointLink(self)
         self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
@@ -232,45 +204,26 @@ class SerialBackend(Backend):
     def from_config(cls, config: Any, **options: Any) -> Self:
         """Build from ``backend.serial``, ``runtime.pacing`` (``pacing=`` overrides it),
         ``backend.amplifier`` and ``watchdog.i_max_a``."""
-        if not isinstance(config, Config):
-            raise HalConfigurationError("the serial backend needs a seatctl Config")
-        return cls(
-            config.backend.serial.port,
-            config.backend.serial.baudrate,
-            pacing=str(options.get("pacing", config.runtime.pacing)),
-            amplifier=OPA549(config.backend.amplifier),
-            i_max_a=config.watchdog.i_max_a,
-        )
+        cfg = cls.seatctl_config(config)
+        serial_config = cfg.backend.serial
+        return cls(serial_config.port, serial_config.baudrate,
+                   **cls.amplifier_options(cfg, options))  # fmt: skip
 
     @property
     def sensors(self) -> SerialSensorPort:
         return self._sensors
 
-    @property
-    def current(self) -> AmplifierPort:
-        return self.amplifier_port
-
-    @property
-    def port(self) -> serial.Serial:
-        """The open port (raises :class:`HalConnectionError` when closed or lost)."""
-        if self._port is None:
-            raise HalConnectionError("serial backend is not open")
-        return self._port
-
-    @property
-    def port_or_none(self) -> serial.Serial | None:
-        """The port if open."""
-        return self._port
-
     def open(self) -> None:
         """Open the port raw, non-blocking reads, a short write timeout."""
-        if self._port is not None:
+        if self._transport is not None:
             return
         try:
             # Non-blocking both ways. Not pyserial's write_timeout: it raises when the call
             # as a whole took longer than the timeout, even after the frame went out, so a
             # host thread descheduled for a few ms would fault a healthy link.
-            self._port = serial.Serial(self.port_name, self.baudrate, timeout=0, write_timeout=0)
+            self._transport = serial.Serial(
+                self.port_name, self.baudrate, timeout=0, write_timeout=0
+            )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise HalConnectionError(
                 f"backend.serial.port: cannot open {self.port_name}: {exc}"
@@ -280,7 +233,7 @@ class SerialBackend(Backend):
     def lost(self, exc: BaseException) -> None:
         """The port went away: fault the amplifier port and let go of the device."""
         self.amplifier_port.mark_link_fault(f"serial port lost: {exc}")
-        port, self._port = self._port, None
+        port, self._transport = self._transport, None
         if port is not None:
             with contextlib.suppress(Exception):
                 port.close()
@@ -288,19 +241,10 @@ class SerialBackend(Backend):
     def close(self) -> None:
         """0 A with E/S low (if the port is still there), then close it; never raises."""
         self.amplifier_port.safe()
-        port, self._port = self._port, None
+        port, self._transport = self._transport, None
         if port is not None:
             # No flush(): tcdrain on a port whose far end stopped reading can block forever,
             # and the safe frame is already in the kernel's buffer.
             with contextlib.suppress(Exception):
                 port.close()
             _log.info("serial_closed", **self.counters())
-
-    def counters(self) -> dict[str, int]:
-        """Receive, reject and send counters (module docstring)."""
-        return dict(self.counts)
-
-    def report_host_state(self, safe: bool, trips: int) -> None:
-        """``safe`` goes out as the setpoint's host-safe flag."""
-        self.host_safe = safe
-        self.trips = trips

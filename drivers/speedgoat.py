@@ -24,9 +24,10 @@ A non-zero ``rx_superseded`` on a rig means the host fell behind the target; the
 sequence numbers in the samples show by how much.
 
 A sample is never returned twice, because a packet whose ``seq`` does not advance is
-rejected (``reject_sequence``). After ``resync_after_s`` of silence from the peer the next
-packet is accepted whatever its ``seq``, so a restarted target (whose counter starts
-again from zero) is heard again without restarting the daemon.
+rejected (``reject_sequence``). After ``resync_after_s`` (:mod:`drivers.sequence`) of
+silence from the peer the next packet is accepted whatever its ``seq``, so a restarted
+target (whose counter starts again from zero) is heard again without restarting the
+daemon.
 """
 
 from __future__ import annotations
@@ -42,7 +43,10 @@ from typing import Any, Self
 
 import structlog
 
+from drivers.link_backend import LinkBackend
 from drivers.opa549 import OPA549, AmplifierPort
+from drivers.sensor_frame import to_sample
+from drivers.sequence import SequenceTracker
 from drivers.speedgoat_protocol import (
     FLAG_AMPLIFIER_ENABLE,
     FLAG_HOST_SAFE,
@@ -54,23 +58,13 @@ from drivers.speedgoat_protocol import (
     pack_command,
     seq_advances,
 )
-from hal import (
-    Backend,
-    HalConfigurationError,
-    HalConnectionError,
-    Sample,
-    SampleStatus,
-    SensorPort,
-)
-from seatctl.config import I_MAX_HARD_LIMIT_A, Config
+from hal import HalConfigurationError, HalConnectionError, Sample, SampleStatus, SensorPort
+from seatctl.config import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.speedgoat")
 
 #: Input pacing: queued samples beyond this many are dropped (oldest first) to catch up.
 MAX_BACKLOG = 3
-
-#: Silence after which either end accepts the other's sequence afresh (the heartbeat).
-RESYNC_AFTER_S = 0.050
 
 # One byte more than a packet: an oversized datagram then arrives truncated to 41 bytes and
 # is refused for its size instead of being silently cut down to a plausible 40.
@@ -103,6 +97,15 @@ def resolve_ipv4(address: Address, key: str) -> Address:
     return str(host), int(port)
 
 
+def seq32_step(seq: int, last: int) -> int:
+    """1 when u32 ``seq`` advances on ``last``, else 0 (:class:`SequenceTracker`'s step).
+
+    Samples carry the wire's ``seq`` itself (a u32 lasts 49 days at 1 kHz), so only
+    whether it advances matters, not by how much.
+    """
+    return 1 if seq_advances(seq, last) else 0
+
+
 REJECT_KEYS = tuple(f"reject_{r.value}" for r in Reject)
 COUNTER_KEYS = (
     "rx_ok",
@@ -120,9 +123,7 @@ class UdpSensorPort(SensorPort):
 
     def __init__(self, backend: SpeedgoatBackend) -> None:
         self._backend = backend
-        self.last_seq: int | None = None
-        self._last_rx_t = -math.inf
-        self.resync_after_s = RESYNC_AFTER_S
+        self.sequence = SequenceTracker(seq32_step)
         self._pending: deque[SensorPacket] = deque()
 
     def _accept(self, data: bytes, sender: Any) -> SensorPacket | None:
@@ -137,13 +138,9 @@ class UdpSensorPort(SensorPort):
         if isinstance(result, Reject):
             counters["reject_" + result.value] += 1
             return None
-        now = time.monotonic()
-        resync = now - self._last_rx_t > self.resync_after_s
-        if not resync and not seq_advances(result.seq, self.last_seq):
+        if not self.sequence.accept(result.seq, time.monotonic()):
             counters["reject_sequence"] += 1
             return None
-        self.last_seq = result.seq
-        self._last_rx_t = now
         counters["rx_ok"] += 1
         return result
 
@@ -182,7 +179,7 @@ class UdpSensorPort(SensorPort):
 
     def read(self, timeout_s: float) -> Sample | None:
         """The next fresh sample, or None (see the module docstring for the pacing)."""
-        sock = self._backend.sock
+        sock = self._backend.transport
         self._drain(sock)
         packet = self._take()
         if packet is None and self._backend.pacing == "input":
@@ -201,15 +198,7 @@ class UdpSensorPort(SensorPort):
         self._backend.amplifier_port.report(
             thermal=bool(packet.status & SampleStatus.AMPLIFIER_THERMAL), measured_a=packet.i_meas
         )
-        return Sample(
-            seq=packet.seq,
-            t=packet.t_ns * 1e-9,
-            acc_seat=packet.acc_seat,
-            acc_base=packet.acc_base,
-            rel_disp=packet.rel_disp,
-            i_meas=packet.i_meas,
-            status=packet.status,
-        )
+        return to_sample(packet, packet.seq, packet.t_ns * 1e-9, packet.i_meas, packet.status)
 
 
 class UdpCommandLink:
@@ -232,14 +221,14 @@ class UdpCommandLink:
         target's heartbeat covers a host whose packets stop arriving.
         """
         backend = self._backend
-        sock = backend.socket_or_none
+        sock = backend.transport_or_none
         if sock is None:
             raise HalConnectionError("udp backend is not open")
         self.seq = (self.seq + 1) & 0xFFFFFFFF
         flags = (FLAG_AMPLIFIER_ENABLE if enabled else 0) | (
             FLAG_HOST_SAFE if backend.host_safe else 0
         )
-        echo = backend.udp_sensors.last_seq
+        echo = backend.udp_sensors.sequence.last
         packet = CommandPacket(
             seq=self.seq,
             echo_seq=0 if echo is None else echo,
@@ -271,7 +260,7 @@ class UdpCommandLink:
         return True
 
 
-class SpeedgoatBackend(Backend):
+class SpeedgoatBackend(LinkBackend[socket.socket]):
     """The ``udp`` backend: a Speedgoat (or the fake target) over UDP.
 
     Parameters
@@ -297,16 +286,10 @@ class SpeedgoatBackend(Backend):
         amplifier: OPA549,
         i_max_a: float = I_MAX_HARD_LIMIT_A,
     ) -> None:
-        if pacing not in ("input", "clock"):
-            raise HalConfigurationError(f"pacing: expected input or clock, got {pacing!r}")
+        super().__init__(pacing, COUNTER_KEYS)
         self.bind_address = bind
         self.peer_address = peer
         self.peer: Address = peer
-        self.pacing = pacing
-        self.counts: dict[str, int] = dict.fromkeys(COUNTER_KEYS, 0)
-        self.host_safe = False
-        self.trips = 0
-        self._socket: socket.socket | None = None
         self.udp_sensors = UdpSensorPort(self)
         self._sensors: SensorPort = self.udp_sensors
         self.link = UdpCommandLink(self)
@@ -316,40 +299,21 @@ class SpeedgoatBackend(Backend):
     def from_config(cls, config: Any, **options: Any) -> Self:
         """Build from ``backend.udp.bind``/``peer``, ``runtime.pacing`` (``pacing=``
         overrides it), ``backend.amplifier`` and ``watchdog.i_max_a``."""
-        if not isinstance(config, Config):
-            raise HalConfigurationError("the udp backend needs a seatctl Config")
-        udp = config.backend.udp
+        cfg = cls.seatctl_config(config)
+        udp = cfg.backend.udp
         return cls(
             bind=parse_address(udp.bind, "backend.udp.bind"),
             peer=parse_address(udp.peer, "backend.udp.peer"),
-            pacing=str(options.get("pacing", config.runtime.pacing)),
-            amplifier=OPA549(config.backend.amplifier),
-            i_max_a=config.watchdog.i_max_a,
+            **cls.amplifier_options(cfg, options),
         )
 
     @property
     def sensors(self) -> SensorPort:
         return self._sensors
 
-    @property
-    def current(self) -> AmplifierPort:
-        return self.amplifier_port
-
-    @property
-    def sock(self) -> socket.socket:
-        """The open socket (raises :class:`HalConnectionError` when closed)."""
-        if self._socket is None:
-            raise HalConnectionError("udp backend is not open")
-        return self._socket
-
-    @property
-    def socket_or_none(self) -> socket.socket | None:
-        """The socket if open."""
-        return self._socket
-
     def open(self) -> None:
         """Bind the local address and resolve the peer."""
-        if self._socket is not None:
+        if self._transport is not None:
             return
         self.peer = resolve_ipv4(self.peer_address, "backend.udp.peer")
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -362,30 +326,19 @@ class SpeedgoatBackend(Backend):
                 f"{self.bind_address[1]}: {exc.strerror}"
             ) from exc
         sock.setblocking(False)
-        self._socket = sock
+        self._transport = sock
         _log.info("udp_open", bind=sock.getsockname(), peer=self.peer, pacing=self.pacing)
 
     def close(self) -> None:
         """Command 0 A with the amplifier disabled, then close the socket."""
         self.amplifier_port.safe()
-        if self._socket is not None:
-            self._socket.close()
-            self._socket = None
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
             _log.info("udp_closed", **self.counters())
-
-    def counters(self) -> dict[str, int]:
-        """``rx_ok``, ``rx_superseded``, ``reject_<reason>`` for size, magic, version,
-        type, crc, sequence and sender, ``rx_errors``, ``read_timeouts``, ``tx_ok``,
-        ``tx_errors``."""
-        return dict(self.counts)
-
-    def report_host_state(self, safe: bool, trips: int) -> None:
-        """Kept for the next command packet's ``flags`` bit 1 and ``trips`` field."""
-        self.host_safe = safe
-        self.trips = trips
 
     @property
     def local_address(self) -> Address:
         """The bound address (useful with port 0)."""
-        host, port = self.sock.getsockname()[:2]
+        host, port = self.transport.getsockname()[:2]
         return str(host), int(port)

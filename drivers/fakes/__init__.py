@@ -9,5 +9,5 @@ For tests and for commissioning without hardware (DESIGN.md 10, ``fakes``):
 
 All three share :mod:`drivers.fakes.far_end` (the heartbeat, the amplifier's thermal
 flag and the log of what was applied) and :mod:`drivers.fakes.pacer` (1 kHz on absolute
-deadlines).
+deadlines); the two boards also share their tick loop, :mod:`drivers.fakes.board`.
 """

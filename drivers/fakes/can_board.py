@@ -14,20 +14,17 @@ the socketcand protocol on 127.0.0.1, and the host opens ``interface: socketcand
 
 from __future__ import annotations
 
-import threading
-import time
 from typing import Any
 
 import can
 
 from drivers.can_protocol import BoardCodec, BoardStatus, SensorFrame
-from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
-from drivers.fakes.pacer import Pacer
-from drivers.opa549 import OPA549
+from drivers.fakes.board import FakeBoard
+from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
 from seatctl.config import Config
 
 
-class FakeCanBoard:
+class FakeCanBoard(FakeBoard):
     """The fake board on ``bus``.
 
     Parameters
@@ -40,26 +37,21 @@ class FakeCanBoard:
         Event log (see :mod:`drivers.fakes.far_end`).
     dbc
         DBC file, empty for the packaged one.
+    heartbeat_timeout_s
+        Silence [s] after which the far end drops to 0 A.
     """
+
+    thread_name = "fake-can-board"
 
     def __init__(self, config: Config, bus: can.BusABC, log: EventLog, dbc: str = "",
                  heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S) -> None:  # fmt: skip
-        self.period_s = config.runtime.period_s
+        super().__init__(config, log, heartbeat_timeout_s)
         self.bus = bus
-        self.log = log
         self.codec = BoardCodec(dbc or config.backend.can.dbc)
-        self.amplifier = OPA549(config.backend.amplifier)
-        self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
-        self.pacer = Pacer(self.period_s)
-        self.stop_event = threading.Event()
         self.rejects = {"decode": 0, "alive": 0}
-        self.superseded = 0
         self.send_errors = 0
-        self.seq = 0
         self._alive = 0
         self._last_setpoint_alive: int | None = None
-        self._thread: threading.Thread | None = None
-        self.summary: dict[str, Any] | None = None
 
     def receive(self, now: float) -> None:
         """Drain the bus; the newest valid setpoint reaches the far end."""
@@ -114,40 +106,10 @@ class FakeCanBoard:
             except can.CanError:
                 self.send_errors += 1
 
-    def run(self, duration_s: float | None = None) -> dict[str, Any]:
-        """Pace at 1 kHz until ``duration_s`` or :attr:`stop_event`; returns the summary."""
-        start = self.pacer.start()
-        self.log.emit("start", start, period_s=self.period_s,
-                      heartbeat_timeout_s=self.far.heartbeat_timeout_s)  # fmt: skip
-        self.send_frames()
-        end = None if duration_s is None else start + duration_s
-        while not self.stop_event.is_set():
-            now = self.pacer.wait()
-            if end is not None and now >= end:
-                break
-            self.receive(now)
-            self.far.advance(now)
-            self.send_frames()
-        self.summary = self.far.summary(
-            rejects=dict(self.rejects),
-            superseded=self.superseded,
-            send_errors=self.send_errors,
-            skipped_slots=self.pacer.skipped_slots,
-            max_late_s=self.pacer.max_late_s,
-            duration_s=time.monotonic() - start,
-        )
-        self.log.emit("summary", time.monotonic(), **self.summary)
-        self.log.flush()
-        return self.summary
-
-    def start(self) -> None:
-        """Run in a daemon thread."""
-        self._thread = threading.Thread(target=self.run, name="fake-can-board", daemon=True)
-        self._thread.start()
-
-    def stop(self, timeout_s: float = 5.0) -> dict[str, Any] | None:
-        """Stop the thread; returns the summary."""
-        self.stop_event.set()
-        if self._thread is not None:
-            self._thread.join(timeout_s)
-        return self.summary
+    def link_counts(self) -> dict[str, Any]:
+        """Decode and alive-counter rejects, superseded setpoints, failed sends."""
+        return {
+            "rejects": dict(self.rejects),
+            "superseded": self.superseded,
+            "send_errors": self.send_errors,
+        }

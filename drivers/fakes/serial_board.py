@@ -16,15 +16,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import threading
-import time
 import tty
 from typing import Any
 
 from drivers.can_protocol import seq16_step
-from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
-from drivers.fakes.pacer import Pacer
-from drivers.opa549 import OPA549
+from drivers.fakes.board import FakeBoard
+from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
+from drivers.sequence import SequenceTracker
 from drivers.serial_protocol import (
     FLAG_ENABLE,
     TYPE_SETPOINT,
@@ -36,7 +34,7 @@ from drivers.serial_protocol import (
 from seatctl.config import Config
 
 
-class FakeSerialBoard:
+class FakeSerialBoard(FakeBoard):
     """The fake board on the master side of a fresh pty pair.
 
     Parameters
@@ -45,31 +43,25 @@ class FakeSerialBoard:
         Seat, sensors, excitation, period and amplifier stage.
     log
         Event log (see :mod:`drivers.fakes.far_end`).
+    heartbeat_timeout_s
+        Silence [s] after which the far end drops to 0 A.
     """
+
+    thread_name = "fake-serial-board"
 
     def __init__(self, config: Config, log: EventLog,
                  heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S) -> None:  # fmt: skip
-        self.period_s = config.runtime.period_s
-        self.log = log
-        self.amplifier = OPA549(config.backend.amplifier)
-        self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
-        self.pacer = Pacer(self.period_s)
+        super().__init__(config, log, heartbeat_timeout_s)
         self.decoder = FrameDecoder(TYPE_SETPOINT)
         self.master_fd, self._slave_fd = os.openpty()
         # Raw before any host opens it: a cooked pty would echo the fake's own frames back.
         tty.setraw(self._slave_fd)
         os.set_blocking(self.master_fd, False)
         self.port_path = os.ttyname(self._slave_fd)
-        self.stop_event = threading.Event()
         self.connected = True
-        self.seq = 0
-        self._last_seq: int | None = None
-        self._last_rx_t = -1e9
+        self.setpoint_sequence = SequenceTracker(seq16_step, self.far.heartbeat_timeout_s)
         self.reject_sequence = 0
         self.dropped_writes = 0
-        self.superseded = 0
-        self._thread: threading.Thread | None = None
-        self.summary: dict[str, Any] | None = None
 
     def receive(self, now: float) -> None:
         """Read what arrived; the newest valid setpoint reaches the far end."""
@@ -86,13 +78,9 @@ class FakeSerialBoard:
             for frame in self.decoder.feed(data):
                 if not isinstance(frame, SetpointFrame):
                     continue
-                if now - self._last_rx_t <= self.far.heartbeat_timeout_s and (
-                    self._last_seq is not None and seq16_step(frame.seq, self._last_seq) <= 0
-                ):
+                if not self.setpoint_sequence.accept(frame.seq, now):
                     self.reject_sequence += 1
                     continue
-                self._last_seq = frame.seq
-                self._last_rx_t = now
                 if newest is not None:
                     self.superseded += 1
                 newest = frame
@@ -100,7 +88,7 @@ class FakeSerialBoard:
             amps = self.amplifier.output_current(newest.dac_mv / 1000.0)
             self.far.command(amps, bool(newest.flags & FLAG_ENABLE), now)
 
-    def send_frame(self) -> None:
+    def send_frames(self) -> None:
         """Write the sensor frame of the seat as it is now."""
         acc_seat, acc_base, rel_disp, i_meas = self.far.measure()
         self.seq = (self.seq + 1) & 0xFFFF
@@ -116,31 +104,17 @@ class FakeSerialBoard:
             # it would be on a wire with nobody listening.
             self.dropped_writes += 1
 
-    def run(self, duration_s: float | None = None) -> dict[str, Any]:
-        """Pace at 1 kHz until ``duration_s`` or :attr:`stop_event`; returns the summary."""
-        start = self.pacer.start()
-        self.log.emit("start", start, period_s=self.period_s, port=self.port_path,
-                      heartbeat_timeout_s=self.far.heartbeat_timeout_s)  # fmt: skip
-        self.send_frame()
-        end = None if duration_s is None else start + duration_s
-        while not self.stop_event.is_set():
-            now = self.pacer.wait()
-            if end is not None and now >= end:
-                break
-            self.receive(now)
-            self.far.advance(now)
-            self.send_frame()
-        self.summary = self.far.summary(
-            rejects={**self.decoder.rejects, "sequence": self.reject_sequence},
-            superseded=self.superseded,
-            dropped_writes=self.dropped_writes,
-            skipped_slots=self.pacer.skipped_slots,
-            max_late_s=self.pacer.max_late_s,
-            duration_s=time.monotonic() - start,
-        )
-        self.log.emit("summary", time.monotonic(), **self.summary)
-        self.log.flush()
-        return self.summary
+    def start_fields(self) -> dict[str, Any]:
+        """The pty slave's path, which the host opens."""
+        return {"port": self.port_path}
+
+    def link_counts(self) -> dict[str, Any]:
+        """Decoder and sequence rejects, superseded setpoints, dropped writes."""
+        return {
+            "rejects": {**self.decoder.rejects, "sequence": self.reject_sequence},
+            "superseded": self.superseded,
+            "dropped_writes": self.dropped_writes,
+        }
 
     def write_raw(self, data: bytes) -> None:
         """Put arbitrary bytes on the wire to the host (corruption tests)."""
@@ -155,15 +129,8 @@ class FakeSerialBoard:
             with contextlib.suppress(OSError):
                 os.close(self._slave_fd)
 
-    def start(self) -> None:
-        """Run in a daemon thread."""
-        self._thread = threading.Thread(target=self.run, name="fake-serial-board", daemon=True)
-        self._thread.start()
-
     def stop(self, timeout_s: float = 5.0) -> dict[str, Any] | None:
         """Stop the thread, close the pty; returns the summary."""
-        self.stop_event.set()
-        if self._thread is not None:
-            self._thread.join(timeout_s)
+        summary = super().stop(timeout_s)
         self.disconnect()
-        return self.summary
+        return summary

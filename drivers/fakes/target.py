@@ -24,7 +24,8 @@ from typing import Any
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
 from drivers.fakes.pacer import Pacer
 from drivers.opa549 import OPA549
-from drivers.speedgoat import RESYNC_AFTER_S, Address, resolve_ipv4
+from drivers.sequence import SequenceTracker
+from drivers.speedgoat import Address, resolve_ipv4, seq32_step
 from drivers.speedgoat_protocol import (
     PACKET_SIZE,
     CommandPacket,
@@ -32,7 +33,6 @@ from drivers.speedgoat_protocol import (
     SensorPacket,
     decode_command,
     pack_sensor,
-    seq_advances,
 )
 from seatctl.config import Config
 
@@ -80,9 +80,7 @@ class FakeTarget:
         self.superseded = 0
         self.seq = 0
         self.last_command: CommandPacket | None = None
-        self._last_cmd_seq: int | None = None
-        self._last_cmd_rx_t = -1e9
-        self.resync_after_s = RESYNC_AFTER_S
+        self.command_sequence = SequenceTracker(seq32_step)
         self._thread: threading.Thread | None = None
         self.summary: dict[str, Any] | None = None
         self.max_echo_lag = 0
@@ -117,12 +115,9 @@ class FakeTarget:
             return None
         # A restarted host starts its counter again: after a heartbeat's silence the
         # session is over and the next command opens a new one.
-        fresh_session = now - self._last_cmd_rx_t > self.resync_after_s
-        if not fresh_session and not seq_advances(result.seq, self._last_cmd_seq):
+        if not self.command_sequence.accept(result.seq, now):
             self.rejects[Reject.SEQUENCE.value] += 1
             return None
-        self._last_cmd_seq = result.seq
-        self._last_cmd_rx_t = now
         return result
 
     def receive(self, now: float) -> CommandPacket | None:

@@ -79,7 +79,7 @@ def test_bus_that_raises_on_send_leads_to_the_safe_state(
         def refuse(*args: object, **kwargs: object) -> None:
             raise error
 
-        monkeypatch.setattr(backend.bus, "send", refuse)
+        monkeypatch.setattr(backend.transport, "send", refuse)
         port.write(1.0)  # no exception: the port holds the safe state instead
         status = port.status()
         assert status.fault and not status.enabled
@@ -120,7 +120,7 @@ def test_receive_failure_raises_a_hal_error(monkeypatch: pytest.MonkeyPatch) -> 
         def fail(*args: object, **kwargs: object) -> None:
             raise can.CanOperationError("bus gone")
 
-        monkeypatch.setattr(backend.bus, "recv", fail)
+        monkeypatch.setattr(backend.transport, "recv", fail)
         with pytest.raises(HalConnectionError):
             backend.sensors.read(0.0)
         assert backend.current.status().fault

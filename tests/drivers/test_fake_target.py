@@ -26,7 +26,7 @@ def test_fuzzed_commands_are_counted_by_reason_and_never_applied() -> None:
     fake = FakeTarget(rig_config(), ("127.0.0.1", target_port), host.getsockname(),
                       EventLog(keep=False))  # fmt: skip
     fake.open()
-    fake.resync_after_s = math.inf
+    fake.command_sequence.resync_after_s = math.inf
     gen = Generator(seed=7, expected_type=2)
     expected: Counter[str] = Counter()
     last_seq: int | None = None

@@ -59,7 +59,7 @@ def rig() -> Iterator[Rig]:
 def test_fuzzed_datagrams_are_counted_by_reason_and_never_yield_a_sample(rig: Rig) -> None:
     gen = Generator(seed=20261213, expected_type=1)
     port = rig.backend.udp_sensors
-    port.resync_after_s = math.inf  # the test is about validation, not about resyncing
+    port.sequence.resync_after_s = math.inf  # the test is about validation, not about resyncing
     expected: Counter[str] = Counter()
     labels: Counter[str] = Counter()
     valid: dict[int, tuple[float, ...]] = {}
