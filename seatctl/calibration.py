@@ -37,20 +37,20 @@ every other line (and its comments) as it was.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import multiprocessing
 import re
-import signal
 import time
-from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Protocol, Self
 
 import yaml
 
+from seatctl.campaign.executors import LocalExecutor
 from seatctl.config import Config, with_overrides
 from seatctl.errors import ConfigError, SeatctlError, UsageError
 
@@ -399,11 +399,9 @@ def _simulate_outcome(config: Config) -> TrialOutcome:
     )
 
 
-def _warm_worker() -> None:
-    # Ctrl-C reaches the whole foreground process group; the parent decides what a stop
-    # means, so a worker must not die of it mid-trial and break the pool.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    warm_simulator()
+def _simulate_indexed(item: tuple[int, Config]) -> tuple[int, TrialOutcome]:
+    i, config = item
+    return i, _simulate_outcome(config)
 
 
 def warm_simulator() -> None:
@@ -431,8 +429,10 @@ class SimulatorRunner:
     """Trials on the simulated plant, in parallel over the machine's cores.
 
     Each trial is :func:`seatctl.simulation.simulate` (the shared compiled closed loop) in
-    a worker process; configs travel pickled (frozen dataclasses). Use as a context
-    manager so the pool, and the workers' loaded kernels, serve every stage of a sweep.
+    a worker of a :class:`seatctl.campaign.executors.LocalExecutor` (whose workers ignore
+    Ctrl-C: the parent decides what a stop means); configs travel pickled (frozen
+    dataclasses). Use as a context manager so the pool, and the workers' loaded kernels,
+    serve every stage of a sweep.
 
     Parameters
     ----------
@@ -443,7 +443,7 @@ class SimulatorRunner:
     def __init__(self, workers: int | None = None) -> None:
         self.workers = max(1, workers if workers is not None else (multiprocessing.cpu_count()))
         self.stopped_by: str | None = None
-        self._pool: ProcessPoolExecutor | None = None
+        self._pool: LocalExecutor | None = None
 
     def __enter__(self) -> Self:
         # Compile into the on-disk cache once here, so the workers only load it instead of
@@ -454,8 +454,11 @@ class SimulatorRunner:
             # caller needs no `if __name__ == "__main__"` guard. Nothing here has started
             # threads yet (no parallel numba, no plotting before the sweep ends).
             methods = multiprocessing.get_all_start_methods()
-            ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_warm_worker)
+            self._pool = LocalExecutor(
+                self.workers,
+                start_method="fork" if "fork" in methods else "spawn",
+                warm_up=warm_simulator,
+            )
         return self
 
     def __exit__(
@@ -465,7 +468,7 @@ class SimulatorRunner:
         tb: TracebackType | None,
     ) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool.close()
             self._pool = None
 
     def run(
@@ -475,26 +478,18 @@ class SimulatorRunner:
         done: dict[int, TrialOutcome] = {}
         if self.stopped_by is not None:
             return done
+        items = enumerate(spec.config for spec in specs)
+        outcomes: Generator[tuple[int, TrialOutcome], None, None] = (
+            (_simulate_indexed(item) for item in items)
+            if self._pool is None
+            else self._pool.imap_unordered(_simulate_indexed, items)
+        )
         try:
-            if self._pool is None:
-                for i, spec in enumerate(specs):
-                    done[i] = _simulate_outcome(spec.config)
-                    on_done(i, done[i])
-                return done
-            futures: dict[Future[TrialOutcome], int] = {
-                self._pool.submit(_simulate_outcome, spec.config): i for i, spec in enumerate(specs)
-            }
-            pending = set(futures)
-            try:
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        i = futures[fut]
-                        done[i] = fut.result()
-                        on_done(i, done[i])
-            finally:
-                for fut in pending:
-                    fut.cancel()
+            # Closing the results cancels the trials not yet started, whatever stopped us.
+            with contextlib.closing(outcomes):
+                for i, outcome in outcomes:
+                    done[i] = outcome
+                    on_done(i, outcome)
         except KeyboardInterrupt:
             self.stopped_by = "SIGINT"
         return done

@@ -16,7 +16,7 @@ import logging
 import multiprocessing
 import os
 import signal
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from types import TracebackType
 from typing import Any, Protocol, TypeVar
 
@@ -68,12 +68,16 @@ class Executor(Protocol):
     ) -> None: ...
 
 
-def _local_worker_init() -> None:
+def _campaign_warm_up() -> None:
+    from seatctl.campaign.runner import warm_up
+
+    warm_up()
+
+
+def _local_worker_init(warm_up: Callable[[], None]) -> None:
     # Ctrl-C in a terminal reaches the whole process group; only the parent must act on
     # it (flush the journal, cancel the rest), a worker dying of it would break the pool.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from seatctl.campaign.runner import warm_up
-
     warm_up()
 
 
@@ -87,20 +91,33 @@ class LocalExecutor:
     in_flight_per_worker
         Tasks queued per worker; enough to keep each busy, few enough that an
         interrupt cancels almost everything not yet started.
+    start_method
+        :mod:`multiprocessing` start method of the workers.
+    warm_up
+        Run once in each worker as it starts, after it has set SIGINT aside (default:
+        load the kernels a campaign run uses). Module-level, so that it pickles.
     """
 
-    def __init__(self, workers: int | None = None, *, in_flight_per_worker: int = 4) -> None:
+    def __init__(
+        self,
+        workers: int | None = None,
+        *,
+        in_flight_per_worker: int = 4,
+        start_method: str = "forkserver",
+        warm_up: Callable[[], None] = _campaign_warm_up,
+    ) -> None:
         n = available_cores() if workers is None else workers
         if n < 1:
             raise UsageError(f"--workers must be >= 1, got {n}")
         self._workers = n
         self._window = max(2, in_flight_per_worker * n)
-        # forkserver: workers start from a clean interpreter, not a fork of a parent that
-        # may hold threads (progress, Dask) or locks.
+        # forkserver by default: workers start from a clean interpreter, not a fork of a
+        # parent that may hold threads (progress, Dask) or locks.
         self._pool = cf.ProcessPoolExecutor(
             max_workers=n,
-            mp_context=multiprocessing.get_context("forkserver"),
+            mp_context=multiprocessing.get_context(start_method),
             initializer=_local_worker_init,
+            initargs=(warm_up,),
         )
         self.description = f"local process pool, {n} worker(s)"
 
@@ -109,8 +126,9 @@ class LocalExecutor:
         """Worker processes of the pool."""
         return self._workers
 
-    def imap_unordered(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[R]:
-        """Results as they finish, at most ``in_flight_per_worker × workers`` queued."""
+    def imap_unordered(self, fn: Callable[[T], R], items: Iterable[T]) -> Generator[R, None, None]:
+        """Results as they finish, at most ``in_flight_per_worker × workers`` queued;
+        closing the generator cancels the tasks not yet started."""
         source = iter(items)
         pending: set[cf.Future[R]] = set()
 
