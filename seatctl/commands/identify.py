@@ -7,7 +7,7 @@ the work is done by :mod:`seatctl.identify`, this module parses, prints and writ
 from __future__ import annotations
 
 import argparse
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +17,7 @@ from seatctl.commands.common import add_config_options, config_from_args, print_
 from seatctl.config import DamperConfig, build_section, read_yaml, to_dict
 from seatctl.errors import UsageError
 from seatctl.identify.damper_fit import CURRENT_MODELS, DamperFit, fit_damper
-from seatctl.identify.datasets import VELOCITY_WINDOW_S, expand_paths, load_tests
+from seatctl.identify.datasets import VELOCITY_WINDOW_S, ForceTest, expand_paths, load_tests
 from seatctl.identify.inverse_check import check_inverse
 from seatctl.identify.spring_fit import SpringFit, fit_spring
 from seatctl.model.damper import damper_params
@@ -182,6 +182,27 @@ def _write(path: str, text: str) -> None:
         raise UsageError(f"--out {path}: cannot write ({exc.strerror})") from exc
 
 
+def _plot_and_write(
+    args: argparse.Namespace,
+    tests: Sequence[ForceTest],
+    fit: DamperFit | SpringFit,
+    title: str,
+    fragment: str,
+) -> list[str]:
+    """Plot each test's loop against ``fit`` (``--plot``), write ``fragment`` (``--out``);
+    returns the paths of the plots."""
+    plots: list[str] = []
+    if args.plot:
+        from seatctl.identify.plots import plot_loops  # matplotlib only when asked for
+
+        scores = {**fit.nrmse, **fit.holdout_nrmse}
+        paths = plot_loops(tests, fit.predict, args.plot, title=title, scores=scores)
+        plots = [str(p) for p in paths]
+    if args.out:
+        _write(args.out, fragment)
+    return plots
+
+
 def _nrmse_rows(scores: Mapping[str, float]) -> dict[str, str]:
     return {name: f"{100.0 * value:.2f} %" for name, value in scores.items()}
 
@@ -205,22 +226,7 @@ def run_damper(args: argparse.Namespace) -> int:
             on_start_done=bar.update,
         )
     fragment = _damper_fragment(fit)
-    plots: list[str] = []
-    if args.plot:
-        from seatctl.identify.plots import plot_loops  # matplotlib only when asked for
-
-        plots = [
-            str(p)
-            for p in plot_loops(
-                tests,
-                fit.predict,
-                args.plot,
-                title="damper",
-                scores={**fit.nrmse, **fit.holdout_nrmse},
-            )
-        ]
-    if args.out:
-        _write(args.out, fragment)
+    plots = _plot_and_write(args, tests, fit, "damper", fragment)
     if args.json:
         print_json(_damper_payload(fit, len(tests), plots, args.out))
         return 0
@@ -300,22 +306,7 @@ def run_spring(args: argparse.Namespace) -> int:
         fit = fit_spring(tests, holdout=args.holdout)
         bar.update()
     fragment = _spring_fragment(fit)
-    plots: list[str] = []
-    if args.plot:
-        from seatctl.identify.plots import plot_loops
-
-        plots = [
-            str(p)
-            for p in plot_loops(
-                tests,
-                fit.predict,
-                args.plot,
-                title="spring",
-                scores={**fit.nrmse, **fit.holdout_nrmse},
-            )
-        ]
-    if args.out:
-        _write(args.out, fragment)
+    plots = _plot_and_write(args, tests, fit, "spring", fragment)
     if args.json:
         print_json(
             {
