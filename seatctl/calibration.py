@@ -210,6 +210,30 @@ class Trial:
         return out
 
 
+def compensated_delay_s(tau_c_s: float, frequency_hz: float) -> float:
+    """The loop delay that abcc's prediction over ``tau_c_s`` makes up for at a harmonic.
+
+    abcc carries velocities ahead as v + tau_c a (seatctl.control.backstepping). For
+    motion at w = 2 pi f that advances the phase by atan(w tau_c), which is what a pure
+    delay d takes away (w d): d = atan(w tau_c) / w. The calibration finds the tau_c
+    that works best; this turns it into the delay the rig's loop really has.
+
+    Parameters
+    ----------
+    tau_c_s
+        Compensator window [s].
+    frequency_hz
+        Frequency of the harmonic the sweep ran [Hz].
+
+    Returns
+    -------
+    float
+        Loop delay [s] (transport delay plus the coil's lag, as the 2 Hz motion sees it).
+    """
+    w = 2.0 * math.pi * frequency_hz
+    return math.atan(w * tau_c_s) / w
+
+
 @dataclass(frozen=True, slots=True)
 class CalibrationResult:
     """The outcome of a delay calibration (paper 4.2).

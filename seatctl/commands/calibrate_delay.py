@@ -170,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
         SimulatorRunner,
         Trial,
         calibrate_delay,
+        compensated_delay_s,
         tau_grid,
     )
     from seatctl.errors import ConfigError
@@ -237,6 +238,11 @@ def run(args: argparse.Namespace) -> int:
         "frequency_hz": config.excitation.frequency_hz,
     }
     payload["plant_delay_s"] = config.plant.delay_s if config.backend.name == "sim" else None
+    payload["loop_delay_s"] = (
+        compensated_delay_s(result.tau_s, config.excitation.frequency_hz)
+        if result.tau_s is not None and result.controller == "abcc"
+        else None
+    )
     written: str | None = None
     note: str | None = None
     if target is not None:
@@ -339,6 +345,12 @@ def print_report(payload: dict[str, Any]) -> None:
         if payload["abc"] is not None:
             text += f"; ABC {payload['abc']['score']:.4f}"
         print(text + ")")
+        if payload.get("loop_delay_s") is not None:
+            f_hz = payload["excitation"]["frequency_hz"]
+            print(
+                f"  = a loop delay of {payload['loop_delay_s'] * 1e3:.1f} ms at {f_hz:g} Hz "
+                "(abcc's prediction v + tau_c a advances that motion by atan(w tau_c))"
+            )
         if payload["at_edge"] and payload["tau_s"] == 0.0:
             print(
                 "note: tau_c = 0 scores best: on this loop the compensator does not improve "

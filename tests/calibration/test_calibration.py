@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
@@ -18,6 +19,7 @@ from seatctl.calibration import (
     TrialOutcome,
     TrialSpec,
     calibrate_delay,
+    compensated_delay_s,
     format_tau,
     refine_grid,
     set_tau_in_yaml,
@@ -236,12 +238,18 @@ def test_default_plant_delay_is_found_between_30_and_60_ms(pool: SimulatorRunner
 
 
 def test_chosen_tau_follows_the_plant_delay(pool: SimulatorRunner) -> None:
-    short = _sweep(pool, **{"plant.delay_s": 0.02})
-    long = _sweep(pool, **{"plant.delay_s": 0.06})
-    assert short.tau_s is not None and long.tau_s is not None
-    # The tool measures: 40 ms more plant delay moves the optimum the same way, by
-    # roughly as much (within a coarse step).
-    assert long.tau_s - short.tau_s == pytest.approx(0.04, abs=0.015)
+    delays = (0.02, 0.04, 0.06)
+    results = [_sweep(pool, **{"plant.delay_s": d}) for d in delays]
+    taus = [r.tau_s for r in results]
+    assert all(t is not None for t in taus)
+    # The tool measures: more plant delay moves the optimum the same way...
+    assert taus[0] < taus[1] < taus[2]  # type: ignore[operator]
+    # ... and the loop delay it stands for (transport delay + the 10 ms coil lag) moves
+    # by roughly the plant's difference and sits near the plant's own delay.
+    loop = [compensated_delay_s(t, 2.0) for t in taus]  # type: ignore[arg-type]
+    assert loop[2] - loop[0] == pytest.approx(0.04, abs=0.015)
+    for d, measured in zip(delays, loop, strict=True):
+        assert measured == pytest.approx(d + 0.010, abs=0.015)
 
 
 def test_daemon_runs_reproduce_the_simulator_and_end_at_zero_amps() -> None:
@@ -371,3 +379,16 @@ def test_nested_tau_keys_elsewhere_are_left_alone() -> None:
 def test_flow_style_controller_is_refused() -> None:
     with pytest.raises(UsageError, match="by hand"):
         set_tau_in_yaml("controller: {name: abcc, tau_c_s: 0.04}\n", 0.05)
+
+
+def test_compensated_delay_inverts_the_prediction_phase_advance() -> None:
+    # Carry v = cos(w t) ahead as v + tau a and measure the phase lead by a fit.
+    w = 2 * math.pi * 2.0
+    t = np.linspace(0.0, 1.0, 10001)
+    tau = 0.05
+    predicted = np.cos(w * t) + tau * (-w * np.sin(w * t))
+    (a, b), *_ = np.linalg.lstsq(np.column_stack([np.cos(w * t), np.sin(w * t)]), predicted,
+                                 rcond=None)  # fmt: skip
+    lead_s = math.atan2(-b, a) / w
+    assert compensated_delay_s(tau, 2.0) == pytest.approx(lead_s, rel=1e-9)
+    assert compensated_delay_s(1e-6, 2.0) == pytest.approx(1e-6, rel=1e-6)
