@@ -62,7 +62,7 @@ def register(sub: Any) -> None:
         "--tau-min", type=float, default=0.0, metavar="S", help="smallest tau_c [s] (default 0)"
     )
     p.add_argument(
-        "--tau-max", type=float, default=0.1, metavar="S", help="largest tau_c [s] (default 0.1)"
+        "--tau-max", type=float, default=0.15, metavar="S", help="largest tau_c [s] (default 0.15)"
     )
     p.add_argument(
         "--tau-step",
