@@ -87,6 +87,15 @@ class SimulatedSeat:
         self._meas = np.zeros(3)
         self.tick = 0  # ticks since power-up, activation included
         self.last_current_a = 0.0
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        # The activation window never steps the plant, so its kernels would otherwise load
+        # (or, on a cold cache, compile) on the first tick of the run: do it on scratch
+        # copies now.
+        state, history = self.state.copy(), self.history.copy()
+        seat_acceleration(state, history, 0, self._params)
+        plant_step(state, history, 0, 0.0, 0.0, 0.0, self._params)
 
     @property
     def motion_tick(self) -> int:

@@ -15,6 +15,7 @@ import sys
 import traceback
 from collections.abc import Sequence
 
+from hal.errors import HalConfigurationError
 from seatctl import __version__
 from seatctl.errors import SeatctlError, UsageError
 
@@ -90,6 +91,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_USAGE
         return int(args.handler(args))
     except UsageError as exc:
+        print(f"seatctl: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except HalConfigurationError as exc:
+        # A driver refused its settings (an address, a port, a bus name): a config error.
         print(f"seatctl: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except SeatctlError as exc:

@@ -517,8 +517,21 @@ def apply_override(raw: dict[str, Any], path: list[str], value: Any) -> None:
         cls = kind  # type: ignore[assignment]
 
 
+def resolve_config_path(path: Path) -> Path:
+    """``path`` itself, or the packaged config of that name (``rig-udp.yaml``, or
+    ``configs/rig-udp.yaml`` from outside a checkout) when no such file exists here."""
+    if path.exists():
+        return path
+    for name in (path.name, f"{path.name}.yaml"):
+        packaged = packaged_file(name)
+        if packaged.is_file():
+            return packaged
+    return path
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     """Read a YAML config file into a mapping, refusing anything else."""
+    path = resolve_config_path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -561,6 +574,16 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
         keys, value = parse_override(text)
         apply_override(raw, keys, value)
     return build_section(Config, raw, "")
+
+
+def evaluation_skip_s(config: Config) -> float:
+    """Start of the metrics window [s]: ``metrics.skip_s``, or 0 for a bump that starts
+    inside it (the seat starts at rest, so a bump has no start-up transient to skip and the
+    window must hold the bump itself)."""
+    exc = config.excitation
+    if exc.name == "bump" and exc.bump_start_s < config.metrics.skip_s:
+        return 0.0
+    return config.metrics.skip_s
 
 
 def with_overrides(config: Config, overrides: Mapping[str, Any]) -> Config:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from seatctl.config import Config
+from seatctl.config import Config, evaluation_skip_s
 from seatctl.control.controller import controller_reset
 from seatctl.control.estimator import (
     EST_QD,
@@ -37,6 +37,7 @@ from seatctl.control.params import (
     controller_params,
     controller_state_size,
 )
+from seatctl.errors import UsageError
 from seatctl.excitation import BaseMotion, make_excitation
 from seatctl.jit import kernel
 from seatctl.metrics.summary import Metrics, base_metrics, compute_metrics
@@ -263,13 +264,13 @@ def trace_metrics(trace: SimulationTrace, config: Config) -> tuple[Metrics, Metr
         acc_base=trace.channel("acc_base_meas"),
         rel_disp=trace.channel("rel_disp_meas"),
         current=trace.channel("i_cmd"),
-        skip_s=config.metrics.skip_s,
+        skip_s=evaluation_skip_s(config),
         mtvv_window_s=config.metrics.mtvv_window_s,
     )
     base = base_metrics(
         trace.channel("acc_base_meas"),
         fs,
-        skip_s=config.metrics.skip_s,
+        skip_s=evaluation_skip_s(config),
         mtvv_window_s=config.metrics.mtvv_window_s,
     )
     return seat, base
@@ -290,5 +291,10 @@ def simulate(
         Base motion instead of ``config.excitation``.
     """
     trace = simulate_trace(config, ideal_sensors=ideal_sensors, motion=motion)
-    seat, base = trace_metrics(trace, config)
+    try:
+        seat, base = trace_metrics(trace, config)
+    except ValueError as exc:
+        raise UsageError(
+            f"{exc}: run longer (--duration, excitation.duration_s) or skip less (metrics.skip_s)"
+        ) from exc
     return SimulationResult(trace=trace, metrics=seat, base=base)

@@ -73,9 +73,13 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration must be positive, got {args.duration}")
+    # The target listens where the host sends (backend.udp.peer) and answers where the
+    # host listens (backend.udp.bind); name whichever the user actually gave.
+    bind_key = "--bind" if args.bind else "backend.udp.peer"
+    peer_key = "--peer" if args.peer else "backend.udp.bind"
     try:
-        bind = parse_address(args.bind or config.backend.udp.peer, "--bind")
-        peer = parse_address(args.peer or config.backend.udp.bind, "--peer")
+        bind = parse_address(args.bind or config.backend.udp.peer, bind_key)
+        peer = parse_address(args.peer or config.backend.udp.bind, peer_key)
     except HalError as exc:
         raise UsageError(str(exc)) from exc
     stream: IO[str]
@@ -106,6 +110,12 @@ def run(args: argparse.Namespace) -> int:
             from seatctl.runtime.realtime import apply_realtime
 
             apply_realtime(rt.rt_priority, rt.cpu, False, get_logger("seatctl.fake_target"))
+        print(
+            f"seatctl fake-target: listening on {bind[0]}:{bind[1]}, sending sensor packets "
+            f"to {peer[0]}:{peer[1]} once the host's first command arrives",
+            file=sys.stderr,
+            flush=True,
+        )
         target.run(args.duration)
     finally:
         target.close()

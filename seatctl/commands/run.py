@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
@@ -36,7 +37,12 @@ def register(sub: Any) -> None:
         choices=("clock", "input"),
         help="wake on the timer or on each sensor packet (runtime.pacing)",
     )
-    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    p.add_argument(
+        "--log-level",
+        default="info",
+        choices=("debug", "info", "warning", "error"),
+        help="log level (JSON lines on a non-terminal or under systemd; default info)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -66,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         )
     if config.backend.name == "sim" and config.runtime.pacing == "input":
         raise UsageError("the sim backend has no packets to pace on: use --pacing clock")
+    if args.record is not None:
+        record_dir = Path(args.record).resolve().parent
+        if not record_dir.is_dir():
+            raise UsageError(f"--record {args.record}: folder {record_dir} does not exist")
     configure_logging(args.log_level)
     duration = args.duration
     if duration is None and config.runtime.clock == "virtual":
@@ -122,6 +132,8 @@ def _print_summary(payload: dict[str, Any]) -> None:
     metrics = {k: payload[k] for k in keys if k in payload}
     if metrics:
         print_table(metrics, "metrics:")
+    else:
+        print("metrics: none (the run was too short for the evaluation window, metrics.skip_s)")
     t = payload["timing"]
     us = 1e6
     print("timing (this machine):")

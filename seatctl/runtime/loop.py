@@ -24,7 +24,7 @@ import numpy as np
 from hal import Backend, SampleStatus, backend_class
 from hal.errors import HalConfigurationError, HalError
 from seatctl import __version__
-from seatctl.config import Config
+from seatctl.config import Config, evaluation_skip_s
 from seatctl.control.controller import Controller
 from seatctl.control.estimator import (
     EST_QD,
@@ -271,7 +271,11 @@ class ControlDaemon:
         if stop is not None and stop:
             return
         if seen < rest_ticks:
-            raise HalError(f"only {seen} of {rest_ticks} samples arrived during activation")
+            raise HalError(
+                f"backend '{self.config.backend.name}': only {seen} of {rest_ticks} sensor "
+                "samples arrived during activation; is the far end (the target, the board, "
+                "or seatctl fake-target) running and sending to this host?"
+            )
         estimator_finish_calibration(self.est_state)
         current.enable()
         self.activated_monotonic_s = time.monotonic()
@@ -373,6 +377,9 @@ class ControlDaemon:
                 wake_latency_s, missed = timing_info.wake_latency_s, timing_info.missed
             t_read = perf()
             sample = sensors.read(timeout)
+            if self.input_paced:
+                # Paced by the target: waiting for its packet is the period, not compute.
+                t_read = perf()
             fresh = sample is not None
             amplifier_fault = False
             if sample is not None:
@@ -549,14 +556,15 @@ def run_daemon(
                 daemon.close()
     data = daemon.metrics_buffer.array()
     metrics: dict[str, Any] = {}
-    if len(data) > int(config.metrics.skip_s / period_s) + 10:
+    skip_s = evaluation_skip_s(config)
+    if len(data) > int(skip_s / period_s) + 10:
         metrics = compute_metrics(
             data[:, 0],
             1.0 / period_s,
             acc_base=data[:, 1],
             rel_disp=data[:, 2],
             current=data[:, 3],
-            skip_s=config.metrics.skip_s,
+            skip_s=skip_s,
             mtvv_window_s=config.metrics.mtvv_window_s,
         ).to_dict()
     status = backend.current.status()
