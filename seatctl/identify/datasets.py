@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import io
 import re
+import warnings
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
@@ -187,11 +188,36 @@ def _read_text(path: Path) -> str:
         raise InputFileError(str(path), f"unreadable: {exc.strerror}") from exc
 
 
+def first_data_line(text: str, first_line: int = 1) -> int:
+    """Line number of the first row that is neither blank nor a comment."""
+    for number, line in enumerate(text.splitlines(), start=first_line):
+        stripped = line.strip()
+        if stripped and not stripped.startswith("#"):
+            return number
+    return first_line
+
+
 def _parse_numbers(
-    path: Path, text: str, delimiter: str | None, n_columns: int
+    path: Path, text: str, delimiter: str | None, n_columns: int, first_line: int = 1
 ) -> NDArray[np.float64]:
+    # Checked row by row first, so that a short or long row is reported with its line
+    # number rather than as numpy's parser message.
+    for number, line in enumerate(text.splitlines(), start=first_line):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        cells = stripped.split(delimiter) if delimiter else stripped.split()
+        if len(cells) != n_columns:
+            if number == first_data_line(text, first_line):
+                raise InputFileError(str(path), f"expected {n_columns} columns, found {len(cells)}")
+            raise InputFileError(
+                str(path), f"line {number}: {len(cells)} values, expected {n_columns}"
+            )
     try:
-        data = np.loadtxt(io.StringIO(text), delimiter=delimiter, ndmin=2, dtype=np.float64)
+        with warnings.catch_warnings():
+            # An empty body is reported below as "no data rows", not as numpy's warning.
+            warnings.simplefilter("ignore", UserWarning)
+            data = np.loadtxt(io.StringIO(text), delimiter=delimiter, ndmin=2, dtype=np.float64)
     except ValueError as exc:
         raise InputFileError(str(path), f"unreadable data: {exc}") from exc
     if data.shape[0] == 0:
@@ -299,7 +325,7 @@ def load_csv(
         raise InputFileError(
             str(path), "no 'current' column; add one or give the current with --current A"
         )
-    data = _parse_numbers(path, "\n".join(lines[first + 1 :]), delimiter, len(tokens))
+    data = _parse_numbers(path, "\n".join(lines[first + 1 :]), delimiter, len(tokens), first + 2)
     columns = {name: data[:, pos] * scale for name, (pos, scale) in index.items()}
     _check_samples(path, columns)
     if "current" in columns:

@@ -143,3 +143,13 @@ def test_dataset_file_with_wrong_column_count_is_refused(tmp_path: Path) -> None
     path.write_text("".join(f"{i * 1e-3} 0 0\n" for i in range(20)))
     with pytest.raises(InputFileError, match="expected 4 columns, found 3"):
         load_tests([path])
+
+
+def test_a_short_row_is_reported_with_its_line_number(tmp_path: Path) -> None:
+    from seatctl.errors import InputFileError
+    from seatctl.identify.datasets import load_csv
+
+    path = tmp_path / "ragged.csv"
+    path.write_text("t,x,force\n0,0,1\n0.001,0.1\n", encoding="utf-8")
+    with pytest.raises(InputFileError, match=r"line 3: 2 values, expected 3"):
+        load_csv(path, current_a=0.5)
