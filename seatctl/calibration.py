@@ -53,6 +53,7 @@ import yaml
 from seatctl.campaign.executors import LocalExecutor
 from seatctl.config import Config, with_overrides
 from seatctl.errors import ConfigError, SeatctlError, UsageError
+from seatctl.keys import METRIC_KEYS
 
 #: Controllers whose delay parameter can be calibrated.
 CALIBRATABLE: tuple[str, ...] = ("abcc", "abcc-paper")
@@ -64,18 +65,7 @@ ACC_METRICS: tuple[str, ...] = ("fw_rms", "acc_peak", "acc_pp", "vdv")
 DISP_METRICS: tuple[str, ...] = ("rms_rd", "rd_pp")
 
 #: The metrics every trial reports, DESIGN.md 11 names, SI units.
-TRIAL_METRICS: tuple[str, ...] = (
-    "fw_rms",
-    "vdv",
-    "mtvv",
-    "crest",
-    "rms_rd",
-    "acc_pp",
-    "rd_pp",
-    "acc_peak",
-    "seat",
-    "i_mean",
-)
+TRIAL_METRICS: tuple[str, ...] = METRIC_KEYS
 
 
 # -- what is measured and how it is scored --------------------------------------------

@@ -9,6 +9,7 @@ from typing import Any
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.errors import UsageError
+from seatctl.keys import METRIC_KEYS
 
 
 def register(sub: Any) -> None:
@@ -117,19 +118,7 @@ def _print_summary(payload: dict[str, Any]) -> None:
     )
     if payload["startup_s"] == payload["startup_s"]:  # NaN when no tick ran
         print(f"start-up: {payload['startup_s']:.2f} s from process start to the first tick")
-    keys = (
-        "fw_rms",
-        "vdv",
-        "mtvv",
-        "crest",
-        "rms_rd",
-        "acc_pp",
-        "rd_pp",
-        "acc_peak",
-        "seat",
-        "i_mean",
-    )
-    metrics = {k: payload[k] for k in keys if k in payload}
+    metrics = {k: payload[k] for k in METRIC_KEYS if k in payload}
     if metrics:
         print_table(metrics, "metrics:")
     else:

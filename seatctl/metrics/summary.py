@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from seatctl.keys import METRIC_KEYS as METRIC_KEYS  # re-exported: callers import it here
 from seatctl.metrics.comfort import (
     crest_factor,
     dominant_frequency_amplitude,
@@ -19,20 +20,6 @@ from seatctl.metrics.comfort import (
     vdv,
 )
 from seatctl.metrics.weighting import apply_wk
-
-#: The metric keys every JSON result carries at its top level (DESIGN §11).
-METRIC_KEYS: tuple[str, ...] = (
-    "fw_rms",
-    "vdv",
-    "mtvv",
-    "crest",
-    "rms_rd",
-    "acc_pp",
-    "rd_pp",
-    "acc_peak",
-    "seat",
-    "i_mean",
-)
 
 #: Unit of each field, for tables.
 UNITS: dict[str, str] = {
