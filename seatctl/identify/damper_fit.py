@@ -94,26 +94,22 @@ class DamperFit:
     @property
     def median_nrmse(self) -> float:
         """Median NRMSE of the fitted tests."""
-        return float(np.median(list(self.nrmse.values())))
+        return median_of(self.nrmse)
 
     @property
     def max_nrmse(self) -> float:
         """Worst NRMSE of the fitted tests."""
-        return float(max(self.nrmse.values()))
+        return max_of(self.nrmse)
 
     @property
     def holdout_median_nrmse(self) -> float:
         """Median NRMSE of the held-out tests (NaN when none were held out)."""
-        if not self.holdout_nrmse:
-            return math.nan
-        return float(np.median(list(self.holdout_nrmse.values())))
+        return median_of(self.holdout_nrmse)
 
     @property
     def holdout_max_nrmse(self) -> float:
         """Worst NRMSE of the held-out tests (NaN when none were held out)."""
-        if not self.holdout_nrmse:
-            return math.nan
-        return float(max(self.holdout_nrmse.values()))
+        return max_of(self.holdout_nrmse)
 
     def parameters(self) -> dict[str, float]:
         """The fitted parameters by name (``b1`` ... ``f0``)."""
@@ -145,6 +141,16 @@ def model_force(
 ) -> NDArray[np.float64]:
     """Damper force [N] of the (optionally saturating) model through the shared kernel."""
     return damper_force_array(effective_current(current_a, i_sat_a), x_m, v_m_s, params)
+
+
+def median_of(values: Mapping[str, float]) -> float:
+    """Median of per-test figures (NaN when there are none)."""
+    return float(np.median(list(values.values()))) if values else math.nan
+
+
+def max_of(values: Mapping[str, float]) -> float:
+    """Largest per-test figure (NaN when there are none)."""
+    return float(max(values.values())) if values else math.nan
 
 
 def nrmse(fitted_n: NDArray[np.float64], measured_n: NDArray[np.float64]) -> float:

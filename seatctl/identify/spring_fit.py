@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from seatctl.config import SpringConfig, build_section
 from seatctl.errors import UsageError
-from seatctl.identify.damper_fit import nrmse, split_holdout
+from seatctl.identify.damper_fit import max_of, median_of, nrmse, split_holdout
 from seatctl.identify.datasets import ForceTest
 from seatctl.model.spring import SpringParams, spring_force
 
@@ -52,19 +52,17 @@ class SpringFit:
     @property
     def median_nrmse(self) -> float:
         """Median NRMSE of the fitted tests."""
-        return float(np.median(list(self.nrmse.values())))
+        return median_of(self.nrmse)
 
     @property
     def max_nrmse(self) -> float:
         """Worst NRMSE of the fitted tests."""
-        return float(max(self.nrmse.values()))
+        return max_of(self.nrmse)
 
     @property
     def holdout_median_nrmse(self) -> float:
         """Median NRMSE of the held-out tests (NaN when none were held out)."""
-        if not self.holdout_nrmse:
-            return math.nan
-        return float(np.median(list(self.holdout_nrmse.values())))
+        return median_of(self.holdout_nrmse)
 
     def parameters(self) -> dict[str, float]:
         """The fitted parameters under their config keys."""
