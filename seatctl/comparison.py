@@ -20,12 +20,12 @@ from seatctl.simulation import SimulationTrace, simulate
 #: Controllers compared, in the paper's order plus ours.
 CONTROLLERS: tuple[str, ...] = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
 
-#: The paper's three cases: excitation name, duration [s], evaluation skip [s].
-CASES: dict[str, tuple[str, float, float]] = {
-    "harmonic": ("harmonic", 12.0, 2.0),
-    # The bump starts at 1.38 s from rest: the window must include it.
-    "bump": ("bump", 6.0, 0.0),
-    "random": ("em3", 60.0, 2.0),
+#: The paper's three cases: excitation name, duration [s]. The evaluation window is the
+#: config's (a bump is evaluated from 0 s: seatctl.config.evaluation_skip_s).
+CASES: dict[str, tuple[str, float]] = {
+    "harmonic": ("harmonic", 12.0),
+    "bump": ("bump", 6.0),
+    "random": ("em3", 60.0),
 }
 
 MASSES_KG: tuple[float, ...] = (50.0, 70.0, 90.0, 110.0)
@@ -91,7 +91,6 @@ def _case_config(
     base: Config,
     excitation: str,
     duration_s: float,
-    skip_s: float,
     controller: str,
     mass_kg: float,
     current_a: float | None,
@@ -99,7 +98,6 @@ def _case_config(
     overrides: dict[str, Any] = {
         "excitation.name": excitation,
         "excitation.duration_s": duration_s,
-        "metrics.skip_s": skip_s,
         "controller.name": controller,
         "plant.mass_kg": mass_kg,
     }
@@ -157,8 +155,8 @@ def run_comparison(
     """
     summaries: list[RunSummary] = []
     for case, controller, mass, current in plan(config, quick=quick):
-        excitation, duration, skip = CASES.get(case, (case, 60.0, 2.0))
-        cfg = _case_config(config, excitation, duration, skip, controller, mass, current)
+        excitation, duration = CASES.get(case, (case, 60.0))
+        cfg = _case_config(config, excitation, duration, controller, mass, current)
         result = simulate(cfg)
         keep = case in keep_traces and mass == config.plant.mass_kg and current is None
         label = controller if current is None else f"{current:g} A"

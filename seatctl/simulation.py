@@ -175,10 +175,6 @@ class SimulationTrace:
         """Tick times [s] from the start of the excitation."""
         return np.arange(self.data.shape[0], dtype=np.float64) * self.period_s
 
-    def as_dict(self) -> dict[str, NDArray[np.float64]]:
-        """Every channel by name (views, not copies)."""
-        return {name: self.data[:, i] for i, name in enumerate(CHANNELS)}
-
 
 def simulate_trace(
     config: Config, *, ideal_sensors: bool = False, motion: BaseMotion | None = None

@@ -70,7 +70,8 @@ def controller_step(
 
 
 class Controller:
-    """A controller as the daemon holds it: parameters, state, and the per-tick step.
+    """A controller as the daemon holds it: parameters, state and record vectors, which
+    :func:`seatctl.runtime.tick.control_tick` steps once per tick.
 
     Parameters
     ----------
@@ -89,12 +90,3 @@ class Controller:
         """Forget everything learnt (after a watchdog trip or before a new run)."""
         controller_reset(self.params, self.state)
         self.record[:] = 0.0
-
-    def step(self, estimate: NDArray[np.float64]) -> float:
-        """Commanded current [A] for one tick; :attr:`record` holds what to log."""
-        return float(controller_step(self.params, self.state, estimate, self.record))
-
-    @property
-    def theta_hat(self) -> float:
-        """Current estimate of 1/M [1/kg] (backstepping laws; 1/M_init otherwise)."""
-        return float(self.state[THETA_HAT])

@@ -178,8 +178,3 @@ def seat_acceleration(
     """Absolute seat acceleration x'' = q'' + z'' = F / M at the start of ``tick`` [m/s^2]."""
     current = actual_current(state, history, tick, p)
     return suspension_force(state[Q], state[QD], current, p) / p.mass_kg
-
-
-def new_state() -> tuple[NDArray[np.float64], int]:
-    """A plant at rest (q = 0, q' = 0, 0 A) and the tick counter start."""
-    return np.zeros(STATE_SIZE), 0
