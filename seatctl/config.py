@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -379,6 +380,9 @@ def _resolved_hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+_FLOAT_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def _coerce(key: str, value: Any, kind: Any, meta: Mapping[str, Any]) -> Any:
     if kind is bool:
         if not isinstance(value, bool):
@@ -389,6 +393,8 @@ def _coerce(key: str, value: Any, kind: Any, meta: Mapping[str, Any]) -> Any:
             raise ConfigError(key, f"expected an integer, got {value!r}", _range_text(meta))
         number: float = value
     elif kind is float:
+        if isinstance(value, str) and _FLOAT_TEXT.fullmatch(value.strip()):
+            value = float(value)  # YAML 1.1 reads 1e6 (no dot) as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(key, f"expected a number, got {value!r}", _range_text(meta))
         number = float(value)
