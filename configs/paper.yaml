@@ -61,11 +61,13 @@ controller:
   mass_min_kg: 50.0
   mass_max_kg: 110.0
   mass_init_kg: 80.0
-  tau_c_s: 0.060           # prediction window of abcc / integral window of abcc-paper (paper: 0.040)
+  tau_c_s: 0.100           # prediction window of abcc / integral window of abcc-paper (paper: 0.040)
   backoff_start_hz: 3.5    # abcc backs its current off above this relative-motion frequency
   backoff_end_hz: 5.0      # ... down to 0 A here
   backoff_window_s: 1.0
   predict_filter_hz: 100.0 # abcc: low-pass of the accelerations it predicts with
+  release_rate_a_s: 12.0   # abcc: its current falls at most this fast (A/s); 0 = no limit
+  release_rate_backoff_a_s: 100.0  # ... plus this much per unit of back-off
   l1: 0.05
   l2: 0.03
   n1: 0.005

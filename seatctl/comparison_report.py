@@ -183,8 +183,9 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     add("")
     add(
         "`abcc` is seatctl's ABC-C (predictive delay compensation with a high-frequency "
-        "back-off, see the README); `abcc-paper` is the compensator exactly as the paper "
-        "writes it. `passive` is 0 A."
+        "back-off and a limit on how fast its current may fall, "
+        f"{cfg.controller.release_rate_a_s:g} A/s; see the README); `abcc-paper` is the "
+        "compensator exactly as the paper writes it. `passive` is 0 A."
     )
     add("")
     add("## Which of the paper's claims this simulation reproduces")

@@ -161,7 +161,7 @@ class ControllerConfig:
     mass_min_kg: float = fld(50.0, lo=1.0)
     mass_max_kg: float = fld(110.0, lo=1.0)
     mass_init_kg: float = fld(80.0, lo=1.0)
-    tau_c_s: float = fld(0.060, lo=0.0, hi=0.5, doc="compensator window tau_c; paper: 0.04")
+    tau_c_s: float = fld(0.100, lo=0.0, hi=0.5, doc="compensator window tau_c; paper: 0.04")
     backoff_start_hz: float = fld(
         3.5, lo=0.0, lo_open=True, doc="abcc: relative-motion frequency where it backs off"
     )
@@ -171,6 +171,12 @@ class ControllerConfig:
     backoff_window_s: float = fld(1.0, lo=0.01, doc="abcc: averaging time of that frequency")
     predict_filter_hz: float = fld(
         100.0, lo=0.1, hi=1e6, doc="abcc: low-pass of the accelerations it predicts with"
+    )
+    release_rate_a_s: float = fld(
+        12.0, lo=0.0, doc="abcc: fastest fall of its current in A/s while not backed off; 0 = off"
+    )
+    release_rate_backoff_a_s: float = fld(
+        100.0, lo=0.0, doc="abcc: added to release_rate_a_s in proportion to the back-off"
     )
     l1: float = fld(0.05, lo=0.0)
     l2: float = fld(0.03, lo=0.0, lo_open=True)

@@ -240,7 +240,9 @@ def run(args: argparse.Namespace) -> int:
     payload["plant_delay_s"] = config.plant.delay_s if config.backend.name == "sim" else None
     payload["loop_delay_s"] = (
         compensated_delay_s(result.tau_s, config.excitation.frequency_hz)
-        if result.tau_s is not None and result.controller == "abcc"
+        if result.tau_s is not None
+        and result.controller == "abcc"
+        and config.controller.release_rate_a_s == 0.0
         else None
     )
     written: str | None = None
@@ -350,6 +352,11 @@ def print_report(payload: dict[str, Any]) -> None:
             print(
                 f"  = a loop delay of {payload['loop_delay_s'] * 1e3:.1f} ms at {f_hz:g} Hz "
                 "(abcc's prediction v + tau_c a advances that motion by atan(w tau_c))"
+            )
+        elif payload.get("controller") == "abcc":
+            print(
+                "  (abcc's release limit lags every release, so tau_c also covers that lag; "
+                "the loop delay alone: --set controller.release_rate_a_s=0)"
             )
         if payload["at_edge"] and payload["tau_s"] == 0.0:
             print(

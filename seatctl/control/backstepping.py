@@ -34,8 +34,16 @@ Two compensators:
   grows as (w tau)^3. ``abcc`` therefore tracks the frequency of the relative motion,
   w = sqrt(<q''^2> / <q'^2>) (running mean squares), and backs the current off linearly
   to 0 A between ``backoff_start_hz`` and ``backoff_end_hz``: on high-frequency inputs a
-  late damper force does more harm than none (the 0 A seat isolates them best). With
-  tau_c = 0 there is no delay to compensate and ``abcc`` is exactly ABC.
+  late damper force does more harm than none (the 0 A seat isolates them best).
+
+  A release decided on a prediction cannot be taken back for tau: the current asked for
+  again lands that much later. ``abcc`` therefore lets its current fall at most
+  ``release_rate_a_s`` (12 A/s: 2 A to 0 in 0.17 s), so that a release the prediction
+  regrets within the actuator's 50 ms has gone down by 0.6 A at most, while the current
+  still rises at once; the limit opens up (``release_rate_backoff_a_s``) as the back-off
+  sets in. On EM3 this keeps the seat held through the short releases that only cost
+  relative displacement and high-frequency jerk (README, "Controllers"). With tau_c = 0
+  there is no delay to compensate and ``abcc`` is exactly ABC.
 """
 
 from __future__ import annotations
@@ -58,6 +66,7 @@ from seatctl.control.estimator import (
 from seatctl.control.params import (
     COMP_PAPER,
     COMP_PREDICTIVE,
+    HELD_CURRENT,
     LP_ACC_REL,
     LP_ACC_SEAT,
     MS_REL_ACC,
@@ -96,6 +105,18 @@ def _backoff_gain(
     if w >= p.backoff_end_rad_s:
         return 0.0
     return (p.backoff_end_rad_s - w) / (p.backoff_end_rad_s - p.backoff_start_rad_s)
+
+
+@kernel
+def _release_limit(
+    p: ControllerParams, state: NDArray[np.float64], current: float, backoff_gain: float
+) -> float:
+    # The current rises at once but falls at most release_step_a per tick, faster as the
+    # back-off sets in (high-frequency motion is best met at 0 A, and soon).
+    floor = state[HELD_CURRENT] - p.release_step_a - p.release_step_backoff_a * (1.0 - backoff_gain)
+    held = current if current > floor else floor
+    state[HELD_CURRENT] = held
+    return held
 
 
 @kernel
@@ -176,7 +197,8 @@ def backstepping_step(
     if current < p.i_min_a:
         current = p.i_min_a
     if compensator == COMP_PREDICTIVE and p.tau_c_ticks > 0:
-        current *= _backoff_gain(p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE])
+        gain = _backoff_gain(p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE])
+        current = _release_limit(p, state, current, gain) * gain
 
     if compensator == COMP_PAPER and n_mem > 0:
         pos = int(state[RING_POS])

@@ -24,13 +24,15 @@ KINDS: dict[str, int] = {
 COMP_NONE, COMP_PAPER, COMP_PREDICTIVE = 0, 1, 2
 
 # Controller state: reference model first, then theta^, the mean squares of relative
-# velocity and acceleration (back-off), then the force memory ring.
+# velocity and acceleration (back-off), the low-passed accelerations (prediction), the
+# current held by the release-rate limit, then the force memory ring.
 THETA_HAT = REFERENCE_STATE_SIZE
 MS_REL_VEL = THETA_HAT + 1
 MS_REL_ACC = MS_REL_VEL + 1
 LP_ACC_SEAT = MS_REL_ACC + 1
 LP_ACC_REL = LP_ACC_SEAT + 1
-RING_POS = LP_ACC_REL + 1
+HELD_CURRENT = LP_ACC_REL + 1
+RING_POS = HELD_CURRENT + 1
 RING_START = RING_POS + 1
 
 #: What every controller writes to its record vector each tick.
@@ -62,6 +64,8 @@ class ControllerParams(NamedTuple):
     backoff_end_rad_s: float
     backoff_alpha: float
     predict_alpha: float
+    release_step_a: float
+    release_step_backoff_a: float
     ref: ReferenceParams
     model: PlantParams
 
@@ -87,6 +91,8 @@ def controller_params(config: Config) -> ControllerParams:
         backoff_end_rad_s=2.0 * math.pi * c.backoff_end_hz,
         backoff_alpha=min(1.0, period_s / c.backoff_window_s),
         predict_alpha=1.0 - math.exp(-2.0 * math.pi * c.predict_filter_hz * period_s),
+        release_step_a=c.release_rate_a_s * period_s if c.release_rate_a_s > 0 else math.inf,
+        release_step_backoff_a=c.release_rate_backoff_a_s * period_s,
         ref=reference_params(c),
         model=plant_params(config.plant, period_s),
     )

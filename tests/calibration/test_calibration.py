@@ -203,11 +203,13 @@ def pool() -> Iterator[SimulatorRunner]:
         yield runner
 
 
-def _sweep(pool: SimulatorRunner, **overrides: object) -> CalibrationResult:
+def _sweep(
+    pool: SimulatorRunner, tau_max_s: float = 0.12, **overrides: object
+) -> CalibrationResult:
     pool.stopped_by = None
     return calibrate_delay(
         _sim_config(**overrides),
-        tau_grid(0.0, 0.12, 0.01, 0.001),
+        tau_grid(0.0, tau_max_s, 0.01, 0.001),
         runner=pool,
         refine_step_s=0.002,
     )
@@ -227,8 +229,13 @@ def test_simulated_runs_score_the_passive_seat_as_one_and_measure_every_metric(
     assert result.abc is not None and result.abc.score < 1.0
 
 
+# The delay itself is measured with abcc's release limit off: the limit is there to hide
+# the cost of a mistimed release, and it hides the timing from the sweep as well.
+PREDICTION_ONLY = {"controller.release_rate_a_s": 0.0}
+
+
 def test_default_plant_delay_is_found_between_30_and_60_ms(pool: SimulatorRunner) -> None:
-    result = _sweep(pool)
+    result = _sweep(pool, **PREDICTION_ONLY)
     assert result.tau_s is not None and 0.030 <= result.tau_s <= 0.060
     best = result.best
     zero = next(t for t in result.trials if t.tau_s == 0.0)
@@ -239,7 +246,7 @@ def test_default_plant_delay_is_found_between_30_and_60_ms(pool: SimulatorRunner
 
 def test_chosen_tau_follows_the_plant_delay(pool: SimulatorRunner) -> None:
     delays = (0.02, 0.04, 0.06)
-    results = [_sweep(pool, **{"plant.delay_s": d}) for d in delays]
+    results = [_sweep(pool, **PREDICTION_ONLY, **{"plant.delay_s": d}) for d in delays]
     taus = [r.tau_s for r in results]
     assert all(t is not None for t in taus)
     # The tool measures: more plant delay moves the optimum the same way...
@@ -250,6 +257,18 @@ def test_chosen_tau_follows_the_plant_delay(pool: SimulatorRunner) -> None:
     assert loop[2] - loop[0] == pytest.approx(0.04, abs=0.015)
     for d, measured in zip(delays, loop, strict=True):
         assert measured == pytest.approx(d + 0.010, abs=0.015)
+
+
+def test_with_the_release_limit_the_sweep_still_beats_zero_window_and_abc(
+    pool: SimulatorRunner,
+) -> None:
+    # The default law: the score is flatter in tau_c, and its optimum lies further out,
+    # because the limit delays every release; what the sweep picks must still pay off.
+    result = _sweep(pool, tau_max_s=0.2)
+    zero = next(t for t in result.trials if t.tau_s == 0.0)
+    assert result.best is not None and result.abc is not None
+    assert result.best.score < zero.score and result.best.score < result.abc.score
+    assert result.tau_s is not None and result.tau_s > 0.060
 
 
 def test_daemon_runs_reproduce_the_simulator_and_end_at_zero_amps() -> None:

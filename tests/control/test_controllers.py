@@ -74,3 +74,34 @@ def test_skyhook_switches_on_when_seat_and_relative_velocity_agree() -> None:
     xd = trace.channel("rel_vel") + trace.channel("zd")
     on = (xd * trace.channel("rel_vel")) > 0
     assert np.array_equal(trace.channel("i_cmd") == 2.0, on)
+
+
+def _abcc_current(*overrides: str) -> np.ndarray:
+    config = load_config(None, ["controller.name=abcc", "excitation.duration_s=10", *overrides])
+    return simulate_trace(config).channel("i_cmd")
+
+
+def test_abcc_current_falls_no_faster_than_its_release_rate_while_not_backed_off() -> None:
+    # Back-off pushed out of reach: only the release limit shapes the fall.
+    current = _abcc_current("controller.backoff_start_hz=90", "controller.backoff_end_hz=100")
+    step = np.diff(current)
+    assert step.min() >= -12.0 * 1e-3 - 1e-12
+    assert step.max() > 0.5  # it still rises at once
+    free = _abcc_current(
+        "controller.backoff_start_hz=90",
+        "controller.backoff_end_hz=100",
+        "controller.release_rate_a_s=0",
+    )
+    assert np.diff(free).min() < -0.5  # without the limit it drops in one tick
+
+
+def test_abcc_release_limit_opens_up_as_it_backs_off() -> None:
+    from seatctl.control.backstepping import _release_limit
+    from seatctl.control.params import controller_params, controller_state_size
+
+    p = controller_params(load_config(None, []))
+    state = np.zeros(controller_state_size(p))
+    assert _release_limit(p, state, 2.0, 1.0) == 2.0
+    assert _release_limit(p, state, 0.0, 1.0) == pytest.approx(2.0 - 0.012)
+    assert _release_limit(p, state, 0.0, 0.5) == pytest.approx(2.0 - 0.012 - 0.012 - 0.05)
+    assert _release_limit(p, state, 1.95, 1.0) == 1.95  # rising is never held back

@@ -38,6 +38,18 @@ def test_abcc_relative_displacement_below_passive(em3: dict[str, dict[str, float
     assert em3["abcc"]["rms_rd"] < em3["passive"]["rms_rd"]
 
 
+def test_abcc_relative_displacement_below_abc(em3: dict[str, dict[str, float]]) -> None:
+    assert em3["abcc"]["rms_rd"] < em3["abc"]["rms_rd"]
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_abcc_beats_abc_on_both_metrics_on_other_em3_draws(seed: int) -> None:
+    abc = _metrics("controller.name=abc", f"excitation.seed={seed}")
+    abcc = _metrics("controller.name=abcc", f"excitation.seed={seed}")
+    assert abcc["fw_rms"] < abc["fw_rms"]
+    assert abcc["rms_rd"] < abc["rms_rd"]
+
+
 def test_abcc_fw_rms_varies_at_most_10_percent_from_50_to_110_kg() -> None:
     values = [
         _metrics("controller.name=abcc", f"plant.mass_kg={m}")["fw_rms"] for m in (50, 70, 90, 110)
