@@ -13,7 +13,8 @@ gains:                         # searched; log: search the logarithm (scale-free
   controller.r: {low: 1.0e-5, high: 0.1, log: true}
   controller.eps10_hz: {low: 0.2, high: 4.0}
   controller.eps20_hz: {low: 0.5, high: 8.0}
-  controller.tau_c_s: {low: 0.0, high: 0.08}
+  controller.tau_c_s: {low: 0.0, high: 0.2}
+  controller.release_rate_a_s: {low: 0.0, high: 50.0}
 objective:                     # metric: weight
   fw_rms: 1.0
 normalise: false               # true: each scenario relative to the default gains
@@ -29,7 +30,7 @@ heldout:                       # other seeds and masses
     seed: [101, 102]
 passive_currents_a: {linspace: [0.0, 2.0, 9]}   # 0, 0.25, ... 2 A
 search:
-  popsize: 4                   # x 6 gains = 24 candidates per generation
+  popsize: 4                   # x 7 gains = 28 candidates per generation
   maxiter: 5
   seed: 1
   tol: 0.0
