@@ -97,7 +97,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out) if args.out else Path(f"{spec.name}-results")
     check_out_dir(out, args.resume)
-    previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    # SIGINT too, explicitly: a campaign started from a script in the background inherits
+    # SIGINT ignored, and Python then never raises KeyboardInterrupt for it, so
+    # `kill -INT` would let the campaign run on instead of stopping it resumably.
+    previous = {
+        sig: signal.signal(sig, _terminate_as_interrupt) for sig in (signal.SIGTERM, signal.SIGINT)
+    }
     try:
         with make_executor(
             args.executor, workers=args.workers, scheduler=args.scheduler
@@ -112,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
                 progress=True if args.progress else None,
             )
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if args.json:
         print_json(summary.to_dict())
     else:

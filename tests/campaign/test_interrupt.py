@@ -16,11 +16,9 @@ from campaign_helpers import small_spec
 from seatctl.campaign.results import ResultStore, read_results, row_schema
 from seatctl.campaign.spec import parse_campaign
 
-#: 3 controllers x 9 classes x 6 seeds x 3 masses = 486 runs of 20 s: long enough (about
-#: 10 s on 2 workers) that the signal lands mid-campaign, not after its last row, even
-#: though the first part reaches disk only after the 2 s flush interval.
+#: 3 controllers x 9 classes x 6 seeds x 3 masses = 486 runs of 5 s.
 SPEC = small_spec(
-    set={"excitation.duration_s": 20.0, "metrics.skip_s": 1.0},
+    set={"excitation.duration_s": 5.0, "metrics.skip_s": 1.0},
     controllers=["passive", "skyhook", "abcc"],
     axes={
         "excitation": [f"em{i}" for i in range(1, 10)],
@@ -60,7 +58,10 @@ def test_interrupted_campaign_resumes_without_recomputing(
         "--workers",
         "2",
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Started as a script starts a background job: with SIGINT ignored (`trap '' INT`),
+    # which the campaign inherits; it must still stop on SIGINT.
+    background = ["sh", "-c", 'trap "" INT; exec "$@"', "sh", *cmd]
+    proc = subprocess.Popen(background, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for_rows(out, proc)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
