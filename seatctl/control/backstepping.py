@@ -38,12 +38,15 @@ Two compensators:
 
   A release decided on a prediction cannot be taken back for tau: the current asked for
   again lands that much later. ``abcc`` therefore lets its current fall at most
-  ``release_rate_a_s`` (12 A/s: 2 A to 0 in 0.17 s), so that a release the prediction
-  regrets within the actuator's 50 ms has gone down by 0.6 A at most, while the current
-  still rises at once; the limit opens up (``release_rate_backoff_a_s``) as the back-off
-  sets in. On EM3 this keeps the seat held through the short releases that only cost
-  relative displacement and high-frequency jerk (README, "Controllers"). With tau_c = 0
-  there is no delay to compensate and ``abcc`` is exactly ABC.
+  ``release_rate_a_s`` (12 A/s: from 2 A to the 0.2 A bias in 0.15 s), so that a release
+  the prediction regrets within the actuator's 40 ms + 10 ms has gone down by 0.6 A at
+  most, while the current still rises at once. The limit applies before the back-off
+  gain, and opens up (``release_rate_backoff_a_s``) as the back-off sets in, so a backed-off
+  command can fall faster. On EM3 this keeps the seat held through the short releases
+  that only cost relative displacement and high-frequency jerk (README, "Controllers").
+  While the watchdog holds 0 A the limit forgets what it held (``controller_output_cut``):
+  after a re-arm the law starts from 0 A, not from a current held before the fault. With
+  tau_c = 0 there is no delay to compensate and ``abcc`` is exactly ABC.
 """
 
 from __future__ import annotations
@@ -114,7 +117,7 @@ def _release_limit(
     # The current rises at once but falls at most release_step_a per tick, faster as the
     # back-off sets in (high-frequency motion is best met at 0 A, and soon).
     floor = state[HELD_CURRENT] - p.release_step_a - p.release_step_backoff_a * (1.0 - backoff_gain)
-    held = current if current > floor else floor
+    held = floor if current < floor else current  # a NaN current passes, for the watchdog
     state[HELD_CURRENT] = held
     return held
 
@@ -136,7 +139,8 @@ def backstepping_step(
     compensator
         ``COMP_NONE``, ``COMP_PAPER`` or ``COMP_PREDICTIVE``.
     state
-        Controller state (reference model, theta^, force memory), updated in place.
+        Controller state (reference model, theta^, back-off and prediction filters, the
+        held current, force memory), updated in place.
     est
         The state estimate ``[x, xd, z, zd, q, qd, ...]``.
     rec

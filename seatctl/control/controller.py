@@ -16,6 +16,7 @@ from seatctl.control.params import (
     COMP_NONE,
     COMP_PAPER,
     COMP_PREDICTIVE,
+    HELD_CURRENT,
     KIND_ABC,
     KIND_ABCC,
     KIND_ABCC_PAPER,
@@ -35,6 +36,14 @@ def controller_reset(p: ControllerParams, state: NDArray[np.float64]) -> None:
     """Back to the initial state: reference at rest, theta^ = 1/M_init, empty memory."""
     state[:] = 0.0
     state[THETA_HAT] = p.theta_init
+
+
+@kernel
+def controller_output_cut(p: ControllerParams, state: NDArray[np.float64]) -> None:
+    """The watchdog is holding 0 A: a law that limits its fall from the current it last
+    commanded (abcc) must not resume from a current the amplifier no longer carries."""
+    if p.kind == KIND_ABCC:
+        state[HELD_CURRENT] = 0.0
 
 
 @kernel

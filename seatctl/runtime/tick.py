@@ -9,13 +9,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from seatctl.control.controller import controller_reset, controller_step
+from seatctl.control.controller import controller_output_cut, controller_reset, controller_step
 from seatctl.control.estimator import EstimatorParams, estimator_reset, estimator_step
 from seatctl.control.params import ControllerParams
 from seatctl.jit import kernel
 from seatctl.runtime.watchdog import (
     LAST_COMMAND,
     WatchdogParams,
+    is_latched,
     sample_in_range,
     watchdog_step,
     watchdog_wants_reset,
@@ -72,6 +73,8 @@ def control_tick(
     current = watchdog_step(
         wd_state, wp, fresh, acc_seat, acc_base, rel_disp, command, overrun, amplifier_fault
     )
+    if is_latched(wd_state):
+        controller_output_cut(cp, ctrl_state)
     if watchdog_wants_reset(wd_state):
         # A non-finite command means a state went bad: start the filters and the law over
         # (the sensor offsets measured at activation are kept).

@@ -185,6 +185,7 @@ def trip_counts(state: NDArray[np.float64]) -> dict[str, int]:
     return {name: int(state[_COUNTS + i]) for i, name in enumerate(REASON_NAMES) if i > 0}
 
 
+@kernel
 def is_latched(state: NDArray[np.float64]) -> bool:
     """The watchdog is holding 0 A until a clean run re-arms it."""
-    return bool(state[_LATCHED] != 0.0)
+    return state[_LATCHED] != 0.0

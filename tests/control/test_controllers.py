@@ -105,3 +105,28 @@ def test_abcc_release_limit_opens_up_as_it_backs_off() -> None:
     assert _release_limit(p, state, 0.0, 1.0) == pytest.approx(2.0 - 0.012)
     assert _release_limit(p, state, 0.0, 0.5) == pytest.approx(2.0 - 0.012 - 0.012 - 0.05)
     assert _release_limit(p, state, 1.95, 1.0) == 1.95  # rising is never held back
+
+
+def test_abcc_forgets_its_held_current_while_the_watchdog_holds_zero() -> None:
+    # Without this, a re-armed abcc would resume near the current it held before a
+    # stale-data trip (falling only 12 mA per tick), whatever the law now asks for.
+    from seatctl.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
+    from seatctl.control.params import HELD_CURRENT, RECORD_SIZE, controller_params
+    from seatctl.control.params import controller_state_size as state_size
+    from seatctl.runtime.tick import control_tick
+    from seatctl.runtime.watchdog import is_latched, new_watchdog_state, watchdog_params
+
+    config = load_config(None, [])
+    cp = controller_params(config)
+    ctrl = np.zeros(state_size(cp))
+    ctrl[HELD_CURRENT] = 2.0
+    wp, wd = watchdog_params(config.watchdog), new_watchdog_state()
+    ep, es = estimator_params(config.estimator, 0.001), new_estimator_state()
+    est, rec = np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE)
+    nan = float("nan")
+    for _ in range(config.watchdog.stale_ticks + 1):
+        current = control_tick(
+            ep, es, cp, ctrl, wp, wd, False, False, nan, nan, nan, False, False, est, rec
+        )
+    assert is_latched(wd) and current == 0.0
+    assert ctrl[HELD_CURRENT] == 0.0
