@@ -14,7 +14,7 @@ gains:                         # searched; log: search the logarithm (scale-free
   controller.eps10_hz: {low: 0.2, high: 4.0}
   controller.eps20_hz: {low: 0.5, high: 8.0}
   controller.tau_c_s: {low: 0.0, high: 0.2}
-  controller.release_rate_a_s: {low: 0.0, high: 50.0}
+  controller.release_rate_a_s: {low: 2.0, high: 200.0, log: true}   # 0 would switch it off
 objective:                     # metric: weight
   fw_rms: 1.0
 normalise: false               # true: each scenario relative to the default gains

@@ -3,7 +3,8 @@
 The paper measures its loop's delay by running ABC-C under a 2 Hz harmonic base
 excitation with a range of delay parameters and keeping the one that minimises the seat
 acceleration and the relative displacement (paper 4.2, Fig. 18; it found 40 ms).
-:func:`calibrate_delay` does the same on any backend:
+:func:`calibrate_delay` does the same on any backend (with abcc's release limit on, the
+chosen tau_c also covers the lag that limit adds, so it is a tuning, not a delay):
 
 1. a passive run (the normaliser of the score) and an ABC run (what compensation buys),
 2. ABC-C on a coarse grid of tau_c,

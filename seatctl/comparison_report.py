@@ -184,7 +184,12 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     add(
         "`abcc` is seatctl's ABC-C (predictive delay compensation with a high-frequency "
         "back-off and a limit on how fast its current may fall, "
-        f"{cfg.controller.release_rate_a_s:g} A/s; see the README); `abcc-paper` is the "
+        + (
+            f"{cfg.controller.release_rate_a_s:g} A/s"
+            if cfg.controller.release_rate_a_s > 0
+            else "here switched off"
+        )
+        + "; see the README); `abcc-paper` is the "
         "compensator exactly as the paper writes it. `passive` is 0 A."
     )
     add("")

@@ -1,4 +1,8 @@
-"""``seatctl calibrate-delay``: find the loop's delay by sweeping ABC-C's tau_c (paper 4.2).
+"""``seatctl calibrate-delay``: sweep ABC-C's tau_c and keep the best (paper 4.2).
+
+With abcc's release limit off (``controller.release_rate_a_s=0``) the choice measures the
+loop's delay and is reported as one; with the limit on (the default) tau_c also covers
+the lag the limit adds to every release, and no loop delay is reported.
 
 Prints the table of runs (passive and ABC references, then ABC-C per tau_c), the chosen
 tau_c, and optionally writes it into a copy of the config, a JSON object and a plot of
@@ -31,7 +35,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "calibrate-delay",
-        help="measure the loop delay: sweep ABC-C's tau_c (paper 4.2)",
+        help="pick ABC-C's tau_c by sweeping it (paper 4.2); the loop delay with the limit off",
         description="Run ABC-C with a range of compensator windows tau_c under a 2 Hz "
         "harmonic excitation, score each run by its seat acceleration and relative "
         "displacement relative to the passive seat, refine around the best and report the "
