@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from identify_helpers import DATA_DIR
 
 from seatctl.cli import main
 from seatctl.config import SpringConfig, load_config
@@ -75,3 +76,17 @@ def test_cli_writes_a_mergeable_spring_fragment(
     assert payload["median_nrmse"] < 0.01
     merged = load_config(out)
     assert merged.plant.spring.k1_n_m == pytest.approx(TRUE.k1_n_m, rel=0.02)
+    assert payload["warnings"] == []
+
+
+@pytest.mark.skipif(not DATA_DIR.is_dir(), reason=f"provided damper tests not at {DATA_DIR}")
+def test_damper_tests_fitted_as_a_spring_are_warned_about(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    files = sorted(str(p) for p in DATA_DIR.glob("10mm1Hz*.txt"))
+    assert main(["identify", "spring", *files, "--json"]) == 0
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    assert "look like damper tests" in captured.err and "identify damper" in captured.err
+    assert "above 15 %" in captured.err
+    assert len(payload["warnings"]) == 2
