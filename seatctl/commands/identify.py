@@ -7,7 +7,6 @@ the work is done by :mod:`seatctl.identify`, this module parses, prints and writ
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -306,9 +305,6 @@ def run_spring(args: argparse.Namespace) -> int:
     with Progress(1, "identify spring", force=args.progress) as bar:
         fit = fit_spring(tests, holdout=args.holdout)
         bar.update()
-    warnings = _spring_warnings(tests, fit)
-    for text in warnings:
-        print(f"seatctl: warning: {text}", file=sys.stderr)
     fragment = _spring_fragment(fit)
     plots = _plot_and_write(args, tests, fit, "spring", fragment)
     if args.json:
@@ -325,7 +321,7 @@ def run_spring(args: argparse.Namespace) -> int:
                 "config": {"plant": {"spring": fit.parameters()}},
                 "plots": plots,
                 "out": args.out,
-                "warnings": warnings,
+                "notes": list(fit.notes),
             }
         )
         return 0
@@ -334,33 +330,11 @@ def run_spring(args: argparse.Namespace) -> int:
     if fit.holdout_nrmse:
         print_table(_nrmse_rows(fit.holdout_nrmse), "NRMSE (held-out tests)")
     print_table({"median_nrmse": fit.median_nrmse, "max_nrmse": fit.max_nrmse}, "summary")
+    for note in fit.notes:
+        print(f"note: {note}")
     if not args.out:
         print("\nconfig fragment:\n" + fragment, end="")
     return 0
-
-
-#: Worst NRMSE above which a spring fit is reported as doubtful.
-SPRING_NRMSE_WARNING = 0.15
-
-
-def _spring_warnings(tests: Sequence[ForceTest], fit: SpringFit) -> list[str]:
-    """What makes a spring fit doubtful: damper tests fitted as a spring, a poor fit."""
-    out: list[str] = []
-    energised = [t for t in tests if t.nominal_current_a > 0.0]
-    if energised:
-        top = max(t.nominal_current_a for t in energised)
-        out.append(
-            f"{len(energised)} of {len(tests)} test(s) ran a coil current (up to {top:g} A): "
-            "these look like damper tests; identify spring fits the air spring alone "
-            "(use identify damper for MR-damper tests)"
-        )
-    if fit.max_nrmse > SPRING_NRMSE_WARNING:
-        out.append(
-            f"worst NRMSE {100 * fit.max_nrmse:.1f} % is above "
-            f"{100 * SPRING_NRMSE_WARNING:.0f} %: the spring model does not describe these "
-            "tests well; check that they are air-spring tests"
-        )
-    return out
 
 
 def _spring_fragment(fit: SpringFit) -> str:

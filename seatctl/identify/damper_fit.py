@@ -46,8 +46,37 @@ CURRENT_MODELS: tuple[str, ...] = ("linear", "saturating")
 AGREE_RTOL = 1e-4
 
 
+class FitScores:
+    """Median and worst NRMSE of a fit's ``nrmse`` and ``holdout_nrmse`` (test name ->
+    NRMSE), shared by the damper and the spring fit results."""
+
+    __slots__ = ()
+    nrmse: Mapping[str, float]
+    holdout_nrmse: Mapping[str, float]
+
+    @property
+    def median_nrmse(self) -> float:
+        """Median NRMSE of the fitted tests."""
+        return median_of(self.nrmse)
+
+    @property
+    def max_nrmse(self) -> float:
+        """Worst NRMSE of the fitted tests."""
+        return max_of(self.nrmse)
+
+    @property
+    def holdout_median_nrmse(self) -> float:
+        """Median NRMSE of the held-out tests (NaN when none were held out)."""
+        return median_of(self.holdout_nrmse)
+
+    @property
+    def holdout_max_nrmse(self) -> float:
+        """Worst NRMSE of the held-out tests (NaN when none were held out)."""
+        return max_of(self.holdout_nrmse)
+
+
 @dataclass(frozen=True, slots=True)
-class DamperFit:
+class DamperFit(FitScores):
     """Result of :func:`fit_damper`.
 
     Attributes
@@ -90,26 +119,6 @@ class DamperFit:
     wall_s: float
     bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
-
-    @property
-    def median_nrmse(self) -> float:
-        """Median NRMSE of the fitted tests."""
-        return median_of(self.nrmse)
-
-    @property
-    def max_nrmse(self) -> float:
-        """Worst NRMSE of the fitted tests."""
-        return max_of(self.nrmse)
-
-    @property
-    def holdout_median_nrmse(self) -> float:
-        """Median NRMSE of the held-out tests (NaN when none were held out)."""
-        return median_of(self.holdout_nrmse)
-
-    @property
-    def holdout_max_nrmse(self) -> float:
-        """Worst NRMSE of the held-out tests (NaN when none were held out)."""
-        return max_of(self.holdout_nrmse)
 
     def parameters(self) -> dict[str, float]:
         """The fitted parameters by name (``b1`` ... ``f0``)."""

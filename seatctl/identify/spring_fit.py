@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from seatctl.config import SpringConfig, build_section
 from seatctl.errors import UsageError
-from seatctl.identify.damper_fit import max_of, median_of, nrmse, split_holdout
+from seatctl.identify.damper_fit import FitScores, nrmse, split_holdout
 from seatctl.identify.datasets import ForceTest
 from seatctl.model.spring import SpringParams, spring_force
 
@@ -27,8 +27,12 @@ from seatctl.model.spring import SpringParams, spring_force
 SPRING_KEYS: tuple[str, ...] = ("k1_n_m", "k2_n_m2", "k3_n_m3", "k4_n", "c_r_ns_m")
 
 
+#: Worst NRMSE above which a spring fit carries a note that the model fits poorly.
+NRMSE_NOTE_ABOVE = 0.15
+
+
 @dataclass(frozen=True, slots=True)
-class SpringFit:
+class SpringFit(FitScores):
     """Result of :func:`fit_spring`.
 
     Attributes
@@ -41,6 +45,8 @@ class SpringFit:
         Test name -> NRMSE of the fitted and of the held-out tests.
     n_samples
         Samples in the fit.
+    notes
+        Caveats a user should read (damper tests fitted as a spring, a poor fit).
     """
 
     params: SpringParams
@@ -48,21 +54,7 @@ class SpringFit:
     nrmse: Mapping[str, float]
     holdout_nrmse: Mapping[str, float]
     n_samples: int
-
-    @property
-    def median_nrmse(self) -> float:
-        """Median NRMSE of the fitted tests."""
-        return median_of(self.nrmse)
-
-    @property
-    def max_nrmse(self) -> float:
-        """Worst NRMSE of the fitted tests."""
-        return max_of(self.nrmse)
-
-    @property
-    def holdout_median_nrmse(self) -> float:
-        """Median NRMSE of the held-out tests (NaN when none were held out)."""
-        return median_of(self.holdout_nrmse)
+    notes: tuple[str, ...] = ()
 
     def parameters(self) -> dict[str, float]:
         """The fitted parameters under their config keys."""
@@ -142,6 +134,26 @@ def fit_spring(tests: Sequence[ForceTest], *, holdout: Sequence[str] = ()) -> Sp
     held = {
         t.name: nrmse(predict_spring(params, k4, t.x_m, t.v_m_s), t.force_n) for t in held_tests
     }
+    notes: list[str] = []
+    energised = [t.nominal_current_a for t in tests if t.nominal_current_a > 0.0]
+    if energised:
+        notes.append(
+            f"{len(energised)} of {len(tests)} test(s) ran a coil current (up to "
+            f"{max(energised):g} A): these look like damper tests; identify spring fits the "
+            "air spring alone (use identify damper for MR-damper tests)"
+        )
+    worst = max(fitted.values(), default=0.0)
+    if worst > NRMSE_NOTE_ABOVE:
+        notes.append(
+            f"worst NRMSE {100 * worst:.1f} % is above {100 * NRMSE_NOTE_ABOVE:.0f} %: the "
+            "spring model does not describe these tests well; check that they are air-spring "
+            "tests"
+        )
     return SpringFit(
-        params=params, k4_n=k4, nrmse=fitted, holdout_nrmse=held, n_samples=int(target.shape[0])
+        params=params,
+        k4_n=k4,
+        nrmse=fitted,
+        holdout_nrmse=held,
+        n_samples=int(target.shape[0]),
+        notes=tuple(notes),
     )

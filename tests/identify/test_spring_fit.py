@@ -76,7 +76,7 @@ def test_cli_writes_a_mergeable_spring_fragment(
     assert payload["median_nrmse"] < 0.01
     merged = load_config(out)
     assert merged.plant.spring.k1_n_m == pytest.approx(TRUE.k1_n_m, rel=0.02)
-    assert payload["warnings"] == []
+    assert payload["notes"] == []
 
 
 @pytest.mark.skipif(not DATA_DIR.is_dir(), reason=f"provided damper tests not at {DATA_DIR}")
@@ -85,8 +85,10 @@ def test_damper_tests_fitted_as_a_spring_are_warned_about(
 ) -> None:
     files = sorted(str(p) for p in DATA_DIR.glob("10mm1Hz*.txt"))
     assert main(["identify", "spring", *files, "--json"]) == 0
-    captured = capsys.readouterr()
-    payload = json.loads(captured.out)
-    assert "look like damper tests" in captured.err and "identify damper" in captured.err
-    assert "above 15 %" in captured.err
-    assert len(payload["warnings"]) == 2
+    notes = json.loads(capsys.readouterr().out)["notes"]
+    assert len(notes) == 2
+    assert "look like damper tests" in notes[0] and "identify damper" in notes[0]
+    assert "above 15 %" in notes[1]
+    assert main(["identify", "spring", *files]) == 0
+    printed = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:")]
+    assert printed == [f"note: {note}" for note in notes]
