@@ -4,6 +4,16 @@ import numpy as np
 import pytest
 
 from seatctl.config import CONTROLLERS, EXCITATIONS, load_config
+from seatctl.control.backstepping import _release_limit
+from seatctl.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
+from seatctl.control.params import (
+    HELD_CURRENT,
+    RECORD_SIZE,
+    controller_params,
+    controller_state_size,
+)
+from seatctl.runtime.tick import control_tick
+from seatctl.runtime.watchdog import is_latched, new_watchdog_state, watchdog_params
 from seatctl.simulation import simulate_trace
 
 
@@ -96,9 +106,6 @@ def test_abcc_current_falls_no_faster_than_its_release_rate_while_not_backed_off
 
 
 def test_abcc_release_limit_opens_up_as_it_backs_off() -> None:
-    from seatctl.control.backstepping import _release_limit
-    from seatctl.control.params import controller_params, controller_state_size
-
     p = controller_params(load_config(None, []))
     state = np.zeros(controller_state_size(p))
     assert _release_limit(p, state, 2.0, 1.0) == 2.0
@@ -110,15 +117,9 @@ def test_abcc_release_limit_opens_up_as_it_backs_off() -> None:
 def test_abcc_forgets_its_held_current_while_the_watchdog_holds_zero() -> None:
     # Without this, a re-armed abcc would resume near the current it held before a
     # stale-data trip (falling only 12 mA per tick), whatever the law now asks for.
-    from seatctl.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
-    from seatctl.control.params import HELD_CURRENT, RECORD_SIZE, controller_params
-    from seatctl.control.params import controller_state_size as state_size
-    from seatctl.runtime.tick import control_tick
-    from seatctl.runtime.watchdog import is_latched, new_watchdog_state, watchdog_params
-
     config = load_config(None, [])
     cp = controller_params(config)
-    ctrl = np.zeros(state_size(cp))
+    ctrl = np.zeros(controller_state_size(cp))
     ctrl[HELD_CURRENT] = 2.0
     wp, wd = watchdog_params(config.watchdog), new_watchdog_state()
     ep, es = estimator_params(config.estimator, 0.001), new_estimator_state()
