@@ -24,10 +24,12 @@ A non-zero ``rx_superseded`` on a rig means the host fell behind the target; the
 sequence numbers in the samples show by how much.
 
 A sample is never returned twice, because a packet whose ``seq`` does not advance is
-rejected (``reject_sequence``). After ``resync_after_s`` (:mod:`drivers.sequence`) of
-silence from the peer the next packet is accepted whatever its ``seq``, so a restarted
-target (whose counter starts again from zero) is heard again without restarting the
-daemon.
+rejected (``reject_sequence``). A packet whose ``seq`` jumps more than a few ahead is
+rejected too (``reject_seq_jump``) unless it completes a run of consecutive packets
+(:mod:`drivers.sequence`): one forged number can neither silence the real stream nor
+move the counters. After ``resync_after_s`` of silence from the peer a run of
+consecutive packets is accepted whatever its numbers, so a restarted target (whose
+counter starts again from zero) is heard again without restarting the daemon.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ import structlog
 from drivers.link_backend import LinkBackend
 from drivers.opa549 import OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
-from drivers.sequence import SequenceTracker
+from drivers.sequence import SequenceTracker, Verdict
 from drivers.speedgoat_protocol import (
     FLAG_AMPLIFIER_ENABLE,
     FLAG_HOST_SAFE,
@@ -56,7 +58,6 @@ from drivers.speedgoat_protocol import (
     SensorPacket,
     decode_sensor,
     pack_command,
-    seq_advances,
 )
 from hal import HalConfigurationError, HalConnectionError, Sample, SampleStatus, SensorPort
 from seatctl.config import I_MAX_HARD_LIMIT_A
@@ -98,12 +99,13 @@ def resolve_ipv4(address: Address, key: str) -> Address:
 
 
 def seq32_step(seq: int, last: int) -> int:
-    """1 when u32 ``seq`` advances on ``last``, else 0 (:class:`SequenceTracker`'s step).
+    """How far u32 ``seq`` is ahead of ``last`` (:class:`SequenceTracker`'s step).
 
-    Samples carry the wire's ``seq`` itself (a u32 lasts 49 days at 1 kHz), so only
-    whether it advances matters, not by how much.
+    RFC 1982 serial-number arithmetic: 0 or negative when ``seq`` does not advance, and
+    wrap-around from 2**32 - 1 to 0 advances by one (a u32 lasts 49 days at 1 kHz).
     """
-    return 1 if seq_advances(seq, last) else 0
+    diff = (seq - last) & 0xFFFFFFFF
+    return diff if diff < 0x80000000 else diff - 0x100000000
 
 
 REJECT_KEYS = tuple(f"reject_{r.value}" for r in Reject)
@@ -138,8 +140,9 @@ class UdpSensorPort(SensorPort):
         if isinstance(result, Reject):
             counters["reject_" + result.value] += 1
             return None
-        if not self.sequence.accept(result.seq, time.monotonic()):
-            counters["reject_sequence"] += 1
+        verdict = self.sequence.check(result.seq, time.monotonic())
+        if verdict is not Verdict.ACCEPTED:
+            counters["reject_" + verdict.value] += 1
             return None
         counters["rx_ok"] += 1
         return result

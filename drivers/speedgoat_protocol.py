@@ -57,6 +57,8 @@ class Reject(Enum):
     CRC = "crc"
     SEQUENCE = "sequence"
     SENDER = "sender"
+    #: A sequence number too far ahead to take from one packet (:mod:`drivers.sequence`).
+    SEQ_JUMP = "seq_jump"
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,8 +9,9 @@ drives the seat exactly as the virtual-clock simulation does: the command answer
 sample k is held over tick k -> k+1.
 
 Commands are validated with the same rules as the host applies to sensor packets
-(size, magic, version, type, CRC, advancing ``seq``, configured sender) and a rejected
-command never reaches the seat; rejections are counted by reason in the summary.
+(size, magic, version, type, CRC, ``seq`` advancing within the window of
+:mod:`drivers.sequence`, configured sender) and a rejected command never reaches the
+seat; rejections are counted by reason in the summary.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import Any
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
 from drivers.fakes.pacer import Pacer
 from drivers.opa549 import OPA549
-from drivers.sequence import SequenceTracker
+from drivers.sequence import SequenceTracker, Verdict
 from drivers.speedgoat import Address, resolve_ipv4, seq32_step
 from drivers.speedgoat_protocol import (
     PACKET_SIZE,
@@ -114,9 +115,10 @@ class FakeTarget:
             self.rejects[result.value] += 1
             return None
         # A restarted host starts its counter again: after a heartbeat's silence the
-        # session is over and the next command opens a new one.
-        if not self.command_sequence.accept(result.seq, now):
-            self.rejects[Reject.SEQUENCE.value] += 1
+        # session is over and a run of consecutive commands opens a new one.
+        verdict = self.command_sequence.check(result.seq, now)
+        if verdict is not Verdict.ACCEPTED:
+            self.rejects[verdict.value] += 1
             return None
         return result
 

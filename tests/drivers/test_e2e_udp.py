@@ -97,9 +97,11 @@ def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
     real, virtual = json.loads(run.stdout), json.loads(sim.stdout)
     events = [json.loads(line) for line in status.read_text().splitlines()]
     summary = events[-1]
-    assert summary["event"] == "summary" and summary["rejects"] == dict.fromkeys(
-        ("size", "magic", "version", "type", "crc", "sequence", "sender"), 0
+    assert summary["event"] == "summary"
+    assert {"size", "magic", "version", "type", "crc", "sequence", "sender"} <= set(
+        summary["rejects"]
     )
+    assert not any(summary["rejects"].values()), summary["rejects"]
     # Far-end safety at the end of a normal stop: the daemon's deactivate reached the fake.
     assert real["final_current_a"] == 0.0 and not real["amplifier_enabled_at_exit"]
     assert any(e["event"] == "applied" and e["current_a"] == 0.0 and e["cause"] == "disabled"

@@ -145,17 +145,26 @@ def test_clock_pacing_returns_the_newest_and_counts_the_rest(rig: Rig) -> None:
 
 
 def test_restarted_target_is_heard_after_a_heartbeat_of_silence(rig: Rig) -> None:
-    rig.target.sendto(pack_sensor(SensorPacket(1000, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
-    time.sleep(0.01)
+    def send(seq: int) -> None:
+        rig.target.sendto(pack_sensor(SensorPacket(seq, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
+        time.sleep(0.01)
+
+    send(1000)
     assert rig.backend.sensors.read(0.0) is not None
-    rig.target.sendto(pack_sensor(SensorPacket(1, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
-    time.sleep(0.01)
+    send(1)
     assert rig.backend.sensors.read(0.0) is None  # too soon: a replay
     time.sleep(0.1)
-    rig.target.sendto(pack_sensor(SensorPacket(2, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
-    time.sleep(0.01)
+    # After the silence, a restarted target's run of consecutive packets is heard: the
+    # packet that completes the run (RESYNC_RUN = 3, counting seq 1) is the first sample.
+    send(2)
+    assert rig.backend.sensors.read(0.0) is None
+    send(3)
     sample = rig.backend.sensors.read(0.0)
-    assert sample is not None and sample.seq == 2
+    assert sample is not None and sample.seq == 3
+    send(4)
+    sample = rig.backend.sensors.read(0.0)
+    assert sample is not None and sample.seq == 4
+    assert rig.backend.counters()["reject_sequence"] == 2
 
 
 def test_command_packet_carries_volts_flags_trips_and_echo(rig: Rig) -> None:
