@@ -333,12 +333,18 @@ class SpeedgoatBackend(LinkBackend[socket.socket]):
         _log.info("udp_open", bind=sock.getsockname(), peer=self.peer, pacing=self.pacing)
 
     def close(self) -> None:
-        """Command 0 A with the amplifier disabled, then close the socket."""
+        """Command 0 A with the amplifier disabled, then close the socket.
+
+        A backend that never opened (its bind was refused) has sent nothing and has no
+        socket to send through: there is nothing to make safe, and the far end has not
+        heard from this daemon at all.
+        """
+        if self._transport is None:
+            return
         self.amplifier_port.safe()
-        if self._transport is not None:
-            self._transport.close()
-            self._transport = None
-            _log.info("udp_closed", **self.counters())
+        self._transport.close()
+        self._transport = None
+        _log.info("udp_closed", **self.counters())
 
     @property
     def local_address(self) -> Address:

@@ -5,18 +5,20 @@ from __future__ import annotations
 import math
 import socket
 import struct
+import subprocess
 import time
 from collections import Counter
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
+import structlog
 from drivers_fuzz import Datagram, Generator, classify
-from drivers_support import REPO, free_udp_port
+from drivers_support import PYTHON, REPO, free_udp_port
 
 from drivers.speedgoat import SpeedgoatBackend
 from drivers.speedgoat_protocol import SensorPacket, decode_command, pack_sensor
-from hal import HalConfigurationError, SampleStatus
+from hal import HalConfigurationError, HalConnectionError, SampleStatus
 from seatctl.config import load_config
 from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
 
@@ -270,3 +272,34 @@ def test_thermal_status_bit_shows_in_status_and_the_next_write_is_zero(rig: Rig)
     sent = backend.link.last_packet
     assert sent is not None and sent.current_a == 0.0 and not sent.amplifier_enabled
     assert np.isclose(sent.amp_volts, 0.0)
+
+
+def test_a_refused_bind_closes_without_a_safe_setpoint_warning() -> None:
+    """A backend whose socket never opened has nothing to make safe and says nothing
+    about an undelivered safe setpoint (issue 12, item 13)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        config = load_config(None, [f"backend.udp.bind=127.0.0.1:{port}"])
+        backend = SpeedgoatBackend.from_config(config)
+        with structlog.testing.capture_logs() as logs:
+            with pytest.raises(HalConnectionError, match="Address already in use"):
+                backend.open()
+            backend.close()
+    assert not [e for e in logs if e["event"] == "amplifier_safe_not_delivered"], logs
+    assert backend.link.last_packet is None  # nothing was sent, or tried
+
+
+def test_a_second_daemon_on_a_taken_port_fails_with_one_clear_message() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        run = subprocess.run(
+            [PYTHON, "-m", "seatctl.cli", "run", "--config", "rig-udp", "--duration", "1",
+             "--set", f"backend.udp.bind=127.0.0.1:{port}",
+             "--set", f"backend.udp.peer=127.0.0.1:{free_udp_port()}"],
+            cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
+    print(f"\nsecond daemon: rc {run.returncode}, stderr:\n{run.stderr}")
+    assert run.returncode == 1
+    assert "backend.udp.bind" in run.stderr and "Address already in use" in run.stderr
+    assert "amplifier_safe_not_delivered" not in run.stderr
