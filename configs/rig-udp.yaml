@@ -11,6 +11,10 @@ backend:
   udp:
     bind: 127.0.0.1:25001      # host:port this daemon listens on (sensor packets arrive here)
     peer: 127.0.0.1:25000      # host:port of the target; datagrams from anyone else are refused
+    auth_key_file: ""          # optional HMAC key file (same file on the target): every packet
+                               # then carries a tag and untagged ones are refused. Make it with
+                               #   head -c 32 /dev/urandom > link.key && chmod 600 link.key
+                               # Only the path goes here, never the key itself.
   amplifier:                   # OPA549 stage behind the target's analog out
     transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage)
     offset_v: 0.0              # input volts at 0 A (measure it with the coil connected)

@@ -3,6 +3,9 @@
 The daemon binds ``backend.udp.bind`` and hears only ``backend.udp.peer``; every other
 datagram is dropped and counted by reason (:class:`drivers.speedgoat_protocol.Reject`).
 The wire format lives in :mod:`drivers.speedgoat_protocol`, shared with the fake target.
+With ``backend.udp.auth_key_file`` set, both directions carry an HMAC tag and a packet
+without the right one is refused (``reject_auth``); the protocol module's docstring says
+what that protects against and what it does not.
 
 Pacing (``runtime.pacing``):
 
@@ -46,18 +49,19 @@ from typing import Any, Self
 import structlog
 
 from drivers.link_backend import LinkBackend
+from drivers.link_key import LinkKey, load_key_file
 from drivers.opa549 import OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
 from drivers.sequence import SequenceTracker, Verdict
 from drivers.speedgoat_protocol import (
     FLAG_AMPLIFIER_ENABLE,
     FLAG_HOST_SAFE,
-    PACKET_SIZE,
     CommandPacket,
     Reject,
     SensorPacket,
     decode_sensor,
     pack_command,
+    packet_size,
 )
 from hal import HalConfigurationError, HalConnectionError, Sample, SampleStatus, SensorPort
 from seatctl.config import I_MAX_HARD_LIMIT_A
@@ -67,11 +71,10 @@ _log = structlog.get_logger("drivers.speedgoat")
 #: Input pacing: queued samples beyond this many are dropped (oldest first) to catch up.
 MAX_BACKLOG = 3
 
-# One byte more than a packet: an oversized datagram then arrives truncated to 41 bytes and
-# is refused for its size instead of being silently cut down to a plausible 40.
-_RECV_SIZE = PACKET_SIZE + 1
-
 Address = tuple[str, int]
+
+#: The config key naming the link's key file.
+AUTH_KEY_FILE_KEY = "backend.udp.auth_key_file"
 
 
 def parse_address(text: str, key: str) -> Address:
@@ -108,6 +111,22 @@ def seq32_step(seq: int, last: int) -> int:
     return diff if diff < 0x80000000 else diff - 0x100000000
 
 
+def link_key_from_config(path: str) -> LinkKey | None:
+    """The key of ``backend.udp.auth_key_file`` (empty: no authentication).
+
+    Raises
+    ------
+    HalConfigurationError
+        When the key file cannot be used (:func:`drivers.link_key.load_key_file`).
+    """
+    return load_key_file(path, AUTH_KEY_FILE_KEY) if path else None
+
+
+def _log_sparsely(count: int) -> bool:
+    # The 1st, 2nd, 4th, ... and 10th, 100th, ... occurrence: never once per tick.
+    return count & (count - 1) == 0 or math.log10(count).is_integer()
+
+
 REJECT_KEYS = tuple(f"reject_{r.value}" for r in Reject)
 COUNTER_KEYS = (
     "rx_ok",
@@ -127,18 +146,27 @@ class UdpSensorPort(SensorPort):
         self._backend = backend
         self.sequence = SequenceTracker(seq32_step)
         self._pending: deque[SensorPacket] = deque()
+        # One byte more than a packet: an oversized datagram then arrives truncated to one
+        # byte over and is refused for its size instead of being cut down to a plausible one.
+        self._recv_size = packet_size(backend.key) + 1
 
     def _accept(self, data: bytes, sender: Any) -> SensorPacket | None:
-        counters = self._backend.counts
+        backend = self._backend
+        counters = backend.counts
         # The sender is checked first: a valid packet from the wrong host is the case that
         # matters (a second target, a replay tool on the network), and it must never be
         # parsed as ours.
-        if sender != self._backend.peer:
+        if sender != backend.peer:
             counters["reject_sender"] += 1
             return None
-        result = decode_sensor(data)
+        # Authenticated before the sequence check: only the peer's own packets may move
+        # the tracker, or forged ones could break up the runs a resync needs.
+        result = decode_sensor(data, backend.key)
         if isinstance(result, Reject):
             counters["reject_" + result.value] += 1
+            if result is Reject.AUTH and _log_sparsely(counters["reject_auth"]):
+                _log.warning("udp_auth_rejected", peer=sender, size=len(data),
+                             rejected=counters["reject_auth"])  # fmt: skip
             return None
         verdict = self.sequence.check(result.seq, time.monotonic())
         if verdict is not Verdict.ACCEPTED:
@@ -152,7 +180,7 @@ class UdpSensorPort(SensorPort):
         counters = self._backend.counts
         while True:
             try:
-                data, sender = sock.recvfrom(_RECV_SIZE)
+                data, sender = sock.recvfrom(self._recv_size)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
@@ -243,13 +271,12 @@ class UdpCommandLink:
         )
         self.last_packet = packet
         try:
-            sock.sendto(pack_command(packet), backend.peer)
+            sock.sendto(pack_command(packet, backend.key), backend.peer)
         except OSError as exc:
             backend.counts["tx_errors"] += 1
             errors = backend.counts["tx_errors"]
-            # Logged on the 1st, 10th, 100th, ... failure: never once per tick (a pulled
-            # cable fails every send at 1 kHz).
-            if errors & (errors - 1) == 0 or math.log10(errors).is_integer():
+            # Logged sparsely: a pulled cable fails every send at 1 kHz.
+            if _log_sparsely(errors):
                 _log.warning(
                     "udp_send_failed",
                     error=str(exc),
@@ -277,6 +304,9 @@ class SpeedgoatBackend(LinkBackend[socket.socket]):
         The OPA549 conversion for the command's ``amp_volts``.
     i_max_a
         Current clamp repeated in the driver.
+    key
+        The link key (``backend.udp.auth_key_file``): tag every command, accept only
+        tagged sensor packets. None: the unauthenticated 40-byte format.
     """
 
     name = "udp"
@@ -288,11 +318,13 @@ class SpeedgoatBackend(LinkBackend[socket.socket]):
         pacing: str,
         amplifier: OPA549,
         i_max_a: float = I_MAX_HARD_LIMIT_A,
+        key: LinkKey | None = None,
     ) -> None:
         super().__init__(pacing, COUNTER_KEYS)
         self.bind_address = bind
         self.peer_address = peer
         self.peer: Address = peer
+        self.key = key
         self.udp_sensors = UdpSensorPort(self)
         self._sensors: SensorPort = self.udp_sensors
         self.link = UdpCommandLink(self)
@@ -300,13 +332,14 @@ class SpeedgoatBackend(LinkBackend[socket.socket]):
 
     @classmethod
     def from_config(cls, config: Any, **options: Any) -> Self:
-        """Build from ``backend.udp.bind``/``peer``, ``runtime.pacing`` (``pacing=``
-        overrides it), ``backend.amplifier`` and ``watchdog.i_max_a``."""
+        """Build from ``backend.udp.bind``/``peer``/``auth_key_file``, ``runtime.pacing``
+        (``pacing=`` overrides it), ``backend.amplifier`` and ``watchdog.i_max_a``."""
         cfg = cls.seatctl_config(config)
         udp = cfg.backend.udp
         return cls(
             bind=parse_address(udp.bind, "backend.udp.bind"),
             peer=parse_address(udp.peer, "backend.udp.peer"),
+            key=link_key_from_config(udp.auth_key_file),
             **cls.amplifier_options(cfg, options),
         )
 
@@ -330,7 +363,8 @@ class SpeedgoatBackend(LinkBackend[socket.socket]):
             ) from exc
         sock.setblocking(False)
         self._transport = sock
-        _log.info("udp_open", bind=sock.getsockname(), peer=self.peer, pacing=self.pacing)
+        _log.info("udp_open", bind=sock.getsockname(), peer=self.peer, pacing=self.pacing,
+                  authenticated=self.key is not None)  # fmt: skip
 
     def close(self) -> None:
         """Command 0 A with the amplifier disabled, then close the socket.

@@ -299,6 +299,9 @@ class UdpConfig:
 
     bind: str = fld("127.0.0.1:25001", doc="host:port this daemon listens on")
     peer: str = fld("127.0.0.1:25000", doc="host:port of the target; nobody else is heard")
+    auth_key_file: str = fld(
+        "", doc="file holding the link's HMAC key (owner-only, >= 16 bytes); empty = no auth"
+    )
 
 
 @section

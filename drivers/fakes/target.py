@@ -9,9 +9,11 @@ drives the seat exactly as the virtual-clock simulation does: the command answer
 sample k is held over tick k -> k+1.
 
 Commands are validated with the same rules as the host applies to sensor packets
-(size, magic, version, type, CRC, ``seq`` advancing within the window of
-:mod:`drivers.sequence`, configured sender) and a rejected command never reaches the
-seat; rejections are counted by reason in the summary.
+(size, magic, version, type, CRC, the tag on an authenticated link, ``seq`` advancing
+within the window of :mod:`drivers.sequence`, configured sender) and a rejected command
+never reaches the seat; rejections are counted by reason in the summary. With a link key
+(the config's ``backend.udp.auth_key_file``, the same file as the host's) every sensor
+packet carries its tag.
 """
 
 from __future__ import annotations
@@ -24,20 +26,19 @@ from typing import Any
 
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
 from drivers.fakes.pacer import Pacer
+from drivers.link_key import LinkKey
 from drivers.opa549 import OPA549
 from drivers.sequence import SequenceTracker, Verdict
 from drivers.speedgoat import Address, resolve_ipv4, seq32_step
 from drivers.speedgoat_protocol import (
-    PACKET_SIZE,
     CommandPacket,
     Reject,
     SensorPacket,
     decode_command,
     pack_sensor,
+    packet_size,
 )
 from seatctl.config import Config
-
-_RECV_SIZE = PACKET_SIZE + 1
 
 
 class FakeTarget:
@@ -58,6 +59,9 @@ class FakeTarget:
         Far-end heartbeat.
     thermal_at_s
         Raise the amplifier's thermal flag this long after the start (a drill), or None.
+    key
+        The link key: tag every sensor packet, hear only tagged commands. None: the
+        unauthenticated 40-byte format.
     """
 
     def __init__(
@@ -68,6 +72,7 @@ class FakeTarget:
         log: EventLog,
         heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S,
         thermal_at_s: float | None = None,
+        key: LinkKey | None = None,
     ) -> None:
         self.period_s = config.runtime.period_s
         self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
@@ -77,6 +82,8 @@ class FakeTarget:
         self.peer_address = peer
         self.peer = peer
         self.thermal_at_s = thermal_at_s
+        self.key = key
+        self._recv_size = packet_size(key) + 1  # one over: an oversized datagram is refused
         self.rejects: dict[str, int] = {r.value: 0 for r in Reject}
         self.superseded = 0
         self.seq = 0
@@ -110,7 +117,7 @@ class FakeTarget:
         if sender != self.peer:
             self.rejects[Reject.SENDER.value] += 1
             return None
-        result = decode_command(data)
+        result = decode_command(data, self.key)
         if isinstance(result, Reject):
             self.rejects[result.value] += 1
             return None
@@ -128,7 +135,7 @@ class FakeTarget:
         newest: CommandPacket | None = None
         while True:
             try:
-                data, sender = self._socket.recvfrom(_RECV_SIZE)
+                data, sender = self._socket.recvfrom(self._recv_size)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
@@ -165,7 +172,7 @@ class FakeTarget:
         )
         # The host not listening yet (ECONNREFUSED) or gone: the target keeps pacing.
         with contextlib.suppress(OSError):
-            self._socket.sendto(pack_sensor(packet), self.peer)
+            self._socket.sendto(pack_sensor(packet, self.key), self.peer)
 
     def run(self, duration_s: float | None = None) -> dict[str, Any]:
         """Pace at 1 kHz until ``duration_s`` has passed or :attr:`stop_event` is set.
@@ -185,6 +192,7 @@ class FakeTarget:
             bind=list(self.bind_address),
             peer=list(self.peer),
             heartbeat_timeout_s=self.far.heartbeat_timeout_s,
+            authenticated=self.key is not None,
         )
         self.send_sample()
         end = None if duration_s is None else start + duration_s

@@ -4,7 +4,8 @@ For commissioning without hardware and for tests (DESIGN.md 10, fakes): run it, 
 ``seatctl run --backend udp`` against it. What it applied is written as JSON lines (to
 ``--status-file`` or stdout): each change of applied current with its monotonic
 timestamp, heartbeat timeouts, and a final ``summary``. SIGTERM and SIGINT end it with the
-summary written.
+summary written. With ``backend.udp.auth_key_file`` in the config (the same config, and
+so the same key file, as the daemon's) the link is authenticated both ways.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import IO, Any
 
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
 from drivers.fakes.target import FakeTarget
-from drivers.speedgoat import parse_address
+from drivers.speedgoat import link_key_from_config, parse_address
 from hal import HalError
 from seatctl.commands.common import add_config_options, config_from_args
 from seatctl.errors import InputFileError, SeatctlError, UsageError
@@ -80,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         bind = parse_address(args.bind or config.backend.udp.peer, bind_key)
         peer = parse_address(args.peer or config.backend.udp.bind, peer_key)
+        key = link_key_from_config(config.backend.udp.auth_key_file)
     except HalError as exc:
         raise UsageError(str(exc)) from exc
     stream: IO[str]
@@ -91,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         stream = sys.stdout
     log = EventLog(stream, keep=False)
-    target = FakeTarget(config, bind, peer, log, HEARTBEAT_TIMEOUT_S, args.thermal_at)
+    target = FakeTarget(config, bind, peer, log, HEARTBEAT_TIMEOUT_S, args.thermal_at, key)
 
     def _stop(signum: int, frame: FrameType | None) -> None:
         target.stop_event.set()
@@ -110,9 +112,10 @@ def run(args: argparse.Namespace) -> int:
             from seatctl.runtime.realtime import apply_realtime
 
             apply_realtime(rt.rt_priority, rt.cpu, False, get_logger("seatctl.fake_target"))
+        auth = "authenticated" if key is not None else "unauthenticated"
         print(
             f"seatctl fake-target: listening on {bind[0]}:{bind[1]}, sending sensor packets "
-            f"to {peer[0]}:{peer[1]} once the host's first command arrives",
+            f"to {peer[0]}:{peer[1]} once the host's first command arrives ({auth} link)",
             file=sys.stderr,
             flush=True,
         )

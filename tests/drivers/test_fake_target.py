@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import socket
 import struct
 import time
@@ -13,6 +14,14 @@ from drivers_support import free_udp_port, rig_config
 
 from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
+from drivers.link_key import LinkKey
+from drivers.speedgoat_protocol import (
+    FLAG_AMPLIFIER_ENABLE,
+    CommandPacket,
+    SensorPacket,
+    decode_sensor,
+    pack_command,
+)
 
 N_DATAGRAMS = 12_000
 
@@ -58,3 +67,31 @@ def test_fuzzed_commands_are_counted_by_reason_and_never_applied() -> None:
     print(f"\nfake target fuzz: {sent} datagrams, rejects {fake.rejects}, valid {expected['ok']}")
     for reason in ("size", "magic", "version", "type", "crc", "sequence", "sender"):
         assert fake.rejects[reason] == expected[reason] > 0, reason
+
+
+def test_an_authenticated_fake_target_applies_only_tagged_commands() -> None:
+    host = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    host.bind(("127.0.0.1", 0))
+    key = LinkKey(os.urandom(32))
+    fake = FakeTarget(rig_config(), ("127.0.0.1", 0), host.getsockname(), EventLog(keep=False),
+                      key=key)  # fmt: skip
+    target = fake.open()
+    try:
+
+        def command(seq: int, volts: float, with_key: LinkKey | None) -> None:
+            packet = CommandPacket(seq, 0, 0, volts, volts * 0.5, FLAG_AMPLIFIER_ENABLE, 0)
+            host.sendto(pack_command(packet, with_key), target)
+            time.sleep(0.005)
+            fake.receive(time.monotonic())
+
+        command(1, 3.0, None)  # valid CRC, no tag: what anyone on the wire can make
+        command(2, 3.0, LinkKey(os.urandom(32)))  # tagged with another key
+        assert fake.far.command_a == 0.0 and fake.rejects["auth"] == 2
+        command(3, 2.0, key)
+        assert fake.far.command_a == 1.0 and fake.far.enabled  # 2 V x 0.5 A/V
+        fake.send_sample()
+        data = host.recv(128)
+        assert len(data) == 56 and isinstance(decode_sensor(data, key), SensorPacket)
+    finally:
+        fake.close()
+        host.close()

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
+import os
 import socket
 import struct
 import subprocess
 import time
 from collections import Counter
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +20,15 @@ import structlog
 from drivers_fuzz import Datagram, Generator, classify
 from drivers_support import PYTHON, REPO, free_udp_port
 
+from drivers.link_key import LinkKey
 from drivers.speedgoat import SpeedgoatBackend
-from drivers.speedgoat_protocol import SensorPacket, decode_command, pack_sensor
+from drivers.speedgoat_protocol import (
+    CommandPacket,
+    Reject,
+    SensorPacket,
+    decode_command,
+    pack_sensor,
+)
 from hal import HalConfigurationError, HalConnectionError, SampleStatus
 from seatctl.config import load_config
 from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
@@ -303,3 +314,40 @@ def test_a_second_daemon_on_a_taken_port_fails_with_one_clear_message() -> None:
     assert run.returncode == 1
     assert "backend.udp.bind" in run.stderr and "Address already in use" in run.stderr
     assert "amplifier_safe_not_delivered" not in run.stderr
+
+
+def test_an_authenticated_backend_hears_only_tagged_packets_and_tags_its_own(
+    tmp_path: Path,
+) -> None:
+    secret = os.urandom(32)
+    key_file = tmp_path / "link.key"
+    key_file.write_bytes(secret)
+    key_file.chmod(0o600)
+    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target.bind(("127.0.0.1", 0))
+    config = load_config(None, [
+        "backend.udp.bind=127.0.0.1:0", f"backend.udp.peer=127.0.0.1:{target.getsockname()[1]}",
+        f"backend.udp.auth_key_file={key_file}"])  # fmt: skip
+    key, wrong = LinkKey(secret), LinkKey(os.urandom(32))
+    try:
+        with SpeedgoatBackend.from_config(config) as backend:
+            host = backend.local_address
+            target.sendto(pack_sensor(SensorPacket(1, 0, 20.0, 0.0, 0.0, 0.0, 0)), host)
+            target.sendto(pack_sensor(SensorPacket(2, 0, 20.0, 0.0, 0.0, 0.0, 0), wrong), host)
+            target.sendto(pack_sensor(SensorPacket(3, 0, 0.5, 0.0, 0.0, 0.0, 0), key), host)
+            time.sleep(0.02)
+            sample = backend.sensors.read(0.0)
+            assert sample is not None and sample.seq == 3 and sample.acc_seat == 0.5
+            assert backend.sensors.read(0.0) is None
+            counters = backend.counters()
+            assert counters["reject_auth"] == 2 and counters["rx_ok"] == 1
+            backend.current.enable()
+            backend.current.write(1.0)
+            data = target.recv(128)
+    finally:
+        target.close()
+    assert len(data) == 56
+    assert data[40:] == hmac.new(secret, data[:40], hashlib.sha256).digest()[:16]
+    command = decode_command(data, key)
+    assert isinstance(command, CommandPacket) and command.echo_seq == 3
+    assert decode_command(data) is Reject.SIZE  # an end without the key refuses it
