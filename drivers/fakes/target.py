@@ -174,6 +174,15 @@ class FakeTarget:
         with contextlib.suppress(OSError):
             self._socket.sendto(pack_sensor(packet, self.key), self.peer)
 
+    def send_datagram(self, data: bytes) -> None:
+        """Send ``data`` as it is to the host from the target's own socket.
+
+        For drills and attack replays: a datagram sent this way carries exactly the
+        target's source address and port, as a spoofed one on the rig's network would.
+        """
+        assert self._socket is not None
+        self._socket.sendto(data, self.peer)
+
     def run(self, duration_s: float | None = None) -> dict[str, Any]:
         """Pace at 1 kHz until ``duration_s`` has passed or :attr:`stop_event` is set.
 

@@ -4,6 +4,7 @@ on EM3 in closed loop over loopback UDP, against the virtual-clock run of the sa
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import time
@@ -173,3 +174,53 @@ def test_lockstep_loop_over_udp_reproduces_the_virtual_clock_simulation() -> Non
     for k in METRICS:
         # float32 on the wire is the only difference: far below any physical effect.
         assert udp.metrics[k] == pytest.approx(sim.metrics[k], rel=0.005), k
+
+
+def test_fake_target_and_daemon_run_closed_loop_with_a_link_key(tmp_path: Path) -> None:
+    """Commissioning with authentication on: both processes read the same key file from
+    the same config key, every packet is tagged, none is refused."""
+    key_file = tmp_path / "link.key"
+    key_file.write_bytes(os.urandom(32))
+    key_file.chmod(0o600)
+    host_port, target_port = free_udp_port(), free_udp_port()
+    link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
+            "--set", f"backend.udp.peer=127.0.0.1:{target_port}",
+            "--set", f"backend.udp.auth_key_file={key_file}",
+            "--set", "runtime.input_timeout_s=0.02"]  # fmt: skip
+    status = tmp_path / "fake.jsonl"
+    fake = subprocess.Popen(
+        _seatctl("fake-target", "--config", str(RIG), *link, "--status-file", str(status),
+                 "--duration", "120"),
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (status.exists() and '"start"' in status.read_text()):
+            assert fake.poll() is None and time.monotonic() < deadline, "fake did not start"
+            time.sleep(0.05)
+        run = subprocess.run(
+            _seatctl("run", "--config", str(RIG), "--backend", "udp", *link, "--duration", "2",
+                     "--json"),
+            cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert run.returncode == 0, run.stderr[-3000:]
+    finally:
+        fake.send_signal(signal.SIGTERM)
+        try:
+            _, fake_err = fake.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            fake.kill()
+            _, fake_err = fake.communicate()
+    assert "authenticated link" in fake_err
+    result = json.loads(run.stdout)
+    counters = result["backend_counters"]
+    events = [json.loads(line) for line in status.read_text().splitlines()]
+    start, summary = events[0], events[-1]
+    applied = [e["current_a"] for e in events if e["event"] == "applied"]
+    print(f"\nauthenticated link: host {counters}, trips {result['watchdog_trips']}; "
+          f"fake commands {summary['commands']}, rejects {summary['rejects']}, "
+          f"max applied {max(applied):.3f} A")  # fmt: skip
+    assert start["authenticated"] is True
+    assert counters["rx_ok"] > 1500 and counters["reject_auth"] == 0
+    assert not any(v for k, v in counters.items() if k.startswith("reject_"))
+    assert summary["event"] == "summary" and not any(summary["rejects"].values())
+    assert summary["commands"] > 1500 and max(applied) > 0.0
+    assert result["final_current_a"] == 0.0 and not result["amplifier_enabled_at_exit"]
