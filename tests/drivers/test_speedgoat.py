@@ -21,6 +21,7 @@ from drivers_fuzz import Datagram, Generator, classify
 from drivers_support import PYTHON, REPO, free_udp_port
 
 from drivers.link_key import LinkKey
+from drivers.opa549 import OPA549
 from drivers.speedgoat import SpeedgoatBackend
 from drivers.speedgoat_protocol import (
     CommandPacket,
@@ -351,3 +352,34 @@ def test_an_authenticated_backend_hears_only_tagged_packets_and_tags_its_own(
     command = decode_command(data, key)
     assert isinstance(command, CommandPacket) and command.echo_seq == 3
     assert decode_command(data) is Reject.SIZE  # an end without the key refuses it
+
+
+def test_with_a_key_replayed_packets_are_refused_by_the_sequence_check() -> None:
+    """The tag says who made a packet, not when: a recorded packet, or a recorded run of
+    consecutive ones, sent again while the target is heard, is refused as not advancing."""
+    key = LinkKey(os.urandom(32))
+    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target.bind(("127.0.0.1", 0))
+    backend = SpeedgoatBackend(("127.0.0.1", 0), target.getsockname(), "input",
+                               OPA549(load_config().backend.amplifier), key=key)  # fmt: skip
+    backend.open()
+    try:
+        host = backend.local_address
+        recorded = [pack_sensor(SensorPacket(seq, 0, 0.1, 0.0, 0.0, 0.0, 0), key)
+                    for seq in range(1, 21)]  # fmt: skip
+        got = []
+        for data in recorded[:10]:
+            target.sendto(data, host)
+            got.append(backend.sensors.read(0.5))
+        for data in recorded[2:8]:  # a replayed stretch: six consecutive, authentic packets
+            target.sendto(data, host)
+            assert backend.sensors.read(0.0) is None
+        target.sendto(recorded[10], host)
+        sample = backend.sensors.read(0.5)
+    finally:
+        backend.close()
+        target.close()
+    assert [s.seq for s in got if s is not None] == list(range(1, 11))
+    assert sample is not None and sample.seq == 11
+    counters = backend.counters()
+    assert counters["reject_sequence"] == 6 and counters["reject_auth"] == 0
