@@ -2,21 +2,35 @@
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
+import os
 import socket
 import struct
+import subprocess
 import time
 from collections import Counter
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
+import structlog
 from drivers_fuzz import Datagram, Generator, classify
-from drivers_support import REPO, free_udp_port
+from drivers_support import PYTHON, REPO, free_udp_port
 
+from drivers.link_key import LinkKey
+from drivers.opa549 import OPA549
 from drivers.speedgoat import SpeedgoatBackend
-from drivers.speedgoat_protocol import SensorPacket, decode_command, pack_sensor
-from hal import HalConfigurationError, SampleStatus
+from drivers.speedgoat_protocol import (
+    CommandPacket,
+    Reject,
+    SensorPacket,
+    decode_command,
+    pack_sensor,
+)
+from hal import HalConfigurationError, HalConnectionError, SampleStatus
 from seatctl.config import load_config
 from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
 
@@ -145,17 +159,26 @@ def test_clock_pacing_returns_the_newest_and_counts_the_rest(rig: Rig) -> None:
 
 
 def test_restarted_target_is_heard_after_a_heartbeat_of_silence(rig: Rig) -> None:
-    rig.target.sendto(pack_sensor(SensorPacket(1000, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
-    time.sleep(0.01)
+    def send(seq: int) -> None:
+        rig.target.sendto(pack_sensor(SensorPacket(seq, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
+        time.sleep(0.01)
+
+    send(1000)
     assert rig.backend.sensors.read(0.0) is not None
-    rig.target.sendto(pack_sensor(SensorPacket(1, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
-    time.sleep(0.01)
+    send(1)
     assert rig.backend.sensors.read(0.0) is None  # too soon: a replay
     time.sleep(0.1)
-    rig.target.sendto(pack_sensor(SensorPacket(2, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
-    time.sleep(0.01)
+    # After the silence, a restarted target's run of consecutive packets is heard: the
+    # packet that completes the run (RESYNC_RUN = 3, counting seq 1) is the first sample.
+    send(2)
+    assert rig.backend.sensors.read(0.0) is None
+    send(3)
     sample = rig.backend.sensors.read(0.0)
-    assert sample is not None and sample.seq == 2
+    assert sample is not None and sample.seq == 3
+    send(4)
+    sample = rig.backend.sensors.read(0.0)
+    assert sample is not None and sample.seq == 4
+    assert rig.backend.counters()["reject_sequence"] == 2
 
 
 def test_command_packet_carries_volts_flags_trips_and_echo(rig: Rig) -> None:
@@ -261,3 +284,102 @@ def test_thermal_status_bit_shows_in_status_and_the_next_write_is_zero(rig: Rig)
     sent = backend.link.last_packet
     assert sent is not None and sent.current_a == 0.0 and not sent.amplifier_enabled
     assert np.isclose(sent.amp_volts, 0.0)
+
+
+def test_a_refused_bind_closes_without_a_safe_setpoint_warning() -> None:
+    """A backend whose socket never opened has nothing to make safe and says nothing
+    about an undelivered safe setpoint (issue 12, item 13)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        config = load_config(None, [f"backend.udp.bind=127.0.0.1:{port}"])
+        backend = SpeedgoatBackend.from_config(config)
+        with structlog.testing.capture_logs() as logs:
+            with pytest.raises(HalConnectionError, match="Address already in use"):
+                backend.open()
+            backend.close()
+    assert not [e for e in logs if e["event"] == "amplifier_safe_not_delivered"], logs
+    assert backend.link.last_packet is None  # nothing was sent, or tried
+
+
+def test_a_second_daemon_on_a_taken_port_fails_with_one_clear_message() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        run = subprocess.run(
+            [PYTHON, "-m", "seatctl.cli", "run", "--config", "rig-udp", "--duration", "1",
+             "--set", f"backend.udp.bind=127.0.0.1:{port}",
+             "--set", f"backend.udp.peer=127.0.0.1:{free_udp_port()}"],
+            cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
+    print(f"\nsecond daemon: rc {run.returncode}, stderr:\n{run.stderr}")
+    assert run.returncode == 1
+    assert "backend.udp.bind" in run.stderr and "Address already in use" in run.stderr
+    assert "amplifier_safe_not_delivered" not in run.stderr
+
+
+def test_an_authenticated_backend_hears_only_tagged_packets_and_tags_its_own(
+    tmp_path: Path,
+) -> None:
+    secret = os.urandom(32)
+    key_file = tmp_path / "link.key"
+    key_file.write_bytes(secret)
+    key_file.chmod(0o600)
+    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target.bind(("127.0.0.1", 0))
+    config = load_config(None, [
+        "backend.udp.bind=127.0.0.1:0", f"backend.udp.peer=127.0.0.1:{target.getsockname()[1]}",
+        f"backend.udp.auth_key_file={key_file}"])  # fmt: skip
+    key, wrong = LinkKey(secret), LinkKey(os.urandom(32))
+    try:
+        with SpeedgoatBackend.from_config(config) as backend:
+            host = backend.local_address
+            target.sendto(pack_sensor(SensorPacket(1, 0, 20.0, 0.0, 0.0, 0.0, 0)), host)
+            target.sendto(pack_sensor(SensorPacket(2, 0, 20.0, 0.0, 0.0, 0.0, 0), wrong), host)
+            target.sendto(pack_sensor(SensorPacket(3, 0, 0.5, 0.0, 0.0, 0.0, 0), key), host)
+            time.sleep(0.02)
+            sample = backend.sensors.read(0.0)
+            assert sample is not None and sample.seq == 3 and sample.acc_seat == 0.5
+            assert backend.sensors.read(0.0) is None
+            counters = backend.counters()
+            assert counters["reject_auth"] == 2 and counters["rx_ok"] == 1
+            backend.current.enable()
+            backend.current.write(1.0)
+            data = target.recv(128)
+    finally:
+        target.close()
+    assert len(data) == 56
+    assert data[40:] == hmac.new(secret, data[:40], hashlib.sha256).digest()[:16]
+    command = decode_command(data, key)
+    assert isinstance(command, CommandPacket) and command.echo_seq == 3
+    assert decode_command(data) is Reject.SIZE  # an end without the key refuses it
+
+
+def test_with_a_key_replayed_packets_are_refused_by_the_sequence_check() -> None:
+    """The tag says who made a packet, not when: a recorded packet, or a recorded run of
+    consecutive ones, sent again while the target is heard, is refused as not advancing."""
+    key = LinkKey(os.urandom(32))
+    target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    target.bind(("127.0.0.1", 0))
+    backend = SpeedgoatBackend(("127.0.0.1", 0), target.getsockname(), "input",
+                               OPA549(load_config().backend.amplifier), key=key)  # fmt: skip
+    backend.open()
+    try:
+        host = backend.local_address
+        recorded = [pack_sensor(SensorPacket(seq, 0, 0.1, 0.0, 0.0, 0.0, 0), key)
+                    for seq in range(1, 21)]  # fmt: skip
+        got = []
+        for data in recorded[:10]:
+            target.sendto(data, host)
+            got.append(backend.sensors.read(0.5))
+        for data in recorded[2:8]:  # a replayed stretch: six consecutive, authentic packets
+            target.sendto(data, host)
+            assert backend.sensors.read(0.0) is None
+        target.sendto(recorded[10], host)
+        sample = backend.sensors.read(0.5)
+    finally:
+        backend.close()
+        target.close()
+    assert [s.seq for s in got if s is not None] == list(range(1, 11))
+    assert sample is not None and sample.seq == 11
+    counters = backend.counters()
+    assert counters["reject_sequence"] == 6 and counters["reject_auth"] == 0
