@@ -11,9 +11,13 @@ backend:
     port: /dev/ttyUSB0         # a udev symlink (/dev/seat-dac) is steadier across replugs
     baudrate: 921600
   amplifier:                   # OPA549 stage behind the board's DAC (dac_mv)
-    transconductance_a_v: 0.5
-    offset_v: 0.0
-    v_max: 10.0
+    transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage), <= 2
+    offset_v: 0.0              # input volts at 0 A (measure it with the coil connected)
+    v_min: -10.0               # lowest volts the board's DAC puts out
+    v_max: 10.0                # highest volts it puts out; offset_v must lie in v_min..v_max and
+                               # offset_v + watchdog.i_max_a / transconductance_a_v <= v_max
+    status_timeout_s: 0.005    # far-end status older than this (or E/S high not confirmed
+                               # within it) trips the watchdog on `amplifier`
 
 runtime:
   pacing: input                # the board's sensor frames pace the loop

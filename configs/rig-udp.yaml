@@ -12,9 +12,13 @@ backend:
     bind: 127.0.0.1:25001      # host:port this daemon listens on (sensor packets arrive here)
     peer: 127.0.0.1:25000      # host:port of the target; datagrams from anyone else are refused
   amplifier:                   # OPA549 stage behind the target's analog out
-    transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage)
+    transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage), <= 2
     offset_v: 0.0              # input volts at 0 A (measure it with the coil connected)
-    v_max: 10.0                # analog out range, +/- V
+    v_min: -10.0               # lowest volts the analog out puts out
+    v_max: 10.0                # highest volts it puts out; offset_v must lie in v_min..v_max and
+                               # offset_v + watchdog.i_max_a / transconductance_a_v <= v_max
+    status_timeout_s: 0.005    # far-end status older than this (or E/S high not confirmed
+                               # within it) trips the watchdog on `amplifier`
 
 runtime:
   pacing: input                # the target's sensor packets pace the loop

@@ -98,7 +98,9 @@ class CanSensorPort(SensorPort):
             backend.bump("status_alive_errors")  # a board whose counter froze is hung
         self._status_alive = status.alive
         board_fault = bool(status.faults & (FAULT_OVERCURRENT | FAULT_SUPPLY))
-        backend.amplifier_port.report(status.thermal, status.measured_a, board_fault)
+        far_end_enabled = status.amp_enabled and not status.heartbeat_timeout
+        backend.amplifier_port.report(status.thermal, status.measured_a, board_fault,
+                                      far_end_enabled)  # fmt: skip
         bits = 0
         if status.thermal:
             bits |= SampleStatus.AMPLIFIER_THERMAL
@@ -232,10 +234,11 @@ class CanBackend(LinkBackend[can.BusABC]):
         self.config = can_config
         self.codec = BoardCodec(can_config.dbc)
         lo, hi = self.codec.signal_range(self.codec.setpoint, "AmpVolts")
-        if amplifier.v_max > hi or -amplifier.v_max < lo:
+        if amplifier.v_max > hi or amplifier.v_min < lo:
+            key = "v_max" if amplifier.v_max > hi else "v_min"
             raise HalConfigurationError(
-                f"backend.amplifier.v_max: {amplifier.v_max} V exceeds the DBC's AmpVolts "
-                f"range {lo}..{hi} V"
+                f"backend.amplifier.{key}: the DAC range {amplifier.v_min}..{amplifier.v_max}"
+                f" V exceeds the DBC's AmpVolts range {lo}..{hi} V"
             )
         self.send_timeout_s = can_config.send_timeout_s
         self._sensors = CanSensorPort(self)

@@ -66,7 +66,7 @@ class LinkBackend(Backend, Generic[T]):
         ``backend.amplifier`` and ``watchdog.i_max_a``."""
         return AmplifierOptions(
             pacing=str(options.get("pacing", config.runtime.pacing)),
-            amplifier=OPA549(config.backend.amplifier),
+            amplifier=OPA549(config.backend.amplifier, config.watchdog.i_max_a),
             i_max_a=config.watchdog.i_max_a,
         )
 
@@ -87,11 +87,15 @@ class LinkBackend(Backend, Generic[T]):
         return self._transport
 
     def counters(self) -> dict[str, int]:
-        """The backend's counters (its module docstring says what each counts)."""
-        return dict(self.counts)
+        """The backend's counters (its module docstring says what each counts), and the
+        amplifier port's: ``amp_status_stale`` (the far-end status went missing) and
+        ``amp_far_end_off`` (the far end did not follow E/S high), each counted per onset."""
+        return {**self.counts, **self.amplifier_port.counts}
 
     def report_host_state(self, safe: bool, trips: int) -> None:
         """Kept for the next setpoint: ``safe`` as its host-safe flag, ``trips`` where
-        the link carries them (the UDP command packet)."""
+        the link carries them (the UDP command packet). While ``safe``, the amplifier port
+        also holds E/S low."""
         self.host_safe = safe
+        self.amplifier_port.host_safe = safe
         self.trips = trips

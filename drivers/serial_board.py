@@ -31,7 +31,7 @@ import structlog
 
 from drivers.can_protocol import seq16_step
 from drivers.link_backend import LinkBackend
-from drivers.opa549 import OPA549, AmplifierPort
+from drivers.opa549 import FAR_END_OFF_BITS, OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
 from drivers.sequence import SequenceTracker
 from drivers.serial_protocol import (
@@ -129,6 +129,7 @@ class SerialSensorPort(SensorPort):
             thermal=bool(frame.status & SampleStatus.AMPLIFIER_THERMAL),
             measured_a=frame.i_meas,
             fault=bool(frame.status & SampleStatus.AMPLIFIER_FAULT),
+            far_end_enabled=not frame.status & FAR_END_OFF_BITS,
         )
         return to_sample(frame, self.sequence.extended, time.monotonic(), frame.i_meas,
                          frame.status)  # fmt: skip

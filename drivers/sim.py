@@ -10,8 +10,10 @@ The fakes of the hardware far ends (:mod:`drivers.fakes`) run this same seat.
 
 Observation from outside the process: when ``SEATCTL_SIM_APPLIED_LOG`` names a file, the
 simulated amplifier appends one line per change of its state (``enable``, ``safe``, and
-``write <commanded A> applied <A reaching the coil>`` whenever either value changes),
-line-buffered so that a test can see the last state even after a ``kill -9``.
+``write <commanded A> applied <A reaching the coil> enabled <E/S>`` whenever one of them
+changes), line-buffered so that a test can see the last state even after a ``kill -9``.
+Like the hardware ports, the simulated amplifier holds E/S low while the host's watchdog
+holds the safe state (:meth:`SimBackend.report_host_state`), and its log says so.
 """
 
 from __future__ import annotations
@@ -185,36 +187,44 @@ class SimCurrentPort(CurrentPort):
     def __init__(self, seat: SimulatedSeat) -> None:
         self._seat = seat
         self.enabled = False
+        #: The host's watchdog holds the safe state: E/S low until it re-arms.
+        self.host_safe = False
         self.thermal_fault = False
         self.last_written_a = 0.0
         self.writes = 0
         path = os.environ.get(APPLIED_LOG_ENV)
         self._log: IO[str] | None = open(path, "a", buffering=1) if path else None  # noqa: SIM115
-        self._logged: tuple[float, float] | None = None
+        self._logged: tuple[float, float, bool] | None = None
 
-    def _observe(self, event: str) -> None:
+    @property
+    def output_allowed(self) -> bool:
+        """E/S is high: enabled, the host's watchdog armed, no thermal shutdown."""
+        return self.enabled and not self.host_safe and not self.thermal_fault
+
+    def _observe(self, event: str, enabled: bool) -> None:
         if self._log is not None:
-            self._log.write(f"{time.monotonic():.6f} {event} enabled {int(self.enabled)}\n")
+            self._log.write(f"{time.monotonic():.6f} {event} enabled {int(enabled)}\n")
 
     def write(self, current_a: float) -> None:
-        applied = current_a if self.enabled and not self.thermal_fault else 0.0
+        allowed = self.output_allowed
+        applied = current_a if allowed else 0.0
         self.last_written_a = current_a
         self.writes += 1
         self._seat.apply(applied)
-        if self._log is not None and self._logged != (current_a, applied):
-            self._logged = (current_a, applied)
-            self._observe(f"write {current_a!r} applied {applied!r}")
+        if self._log is not None and self._logged != (current_a, applied, allowed):
+            self._logged = (current_a, applied, allowed)
+            self._observe(f"write {current_a!r} applied {applied!r}", allowed)
 
     def enable(self) -> None:
         self.enabled = True
-        self._observe("enable")
+        self._observe("enable", self.enabled)
 
     def safe(self) -> None:
         self.last_written_a = 0.0
         self.enabled = False
         self._seat.last_current_a = 0.0
         self._logged = None
-        self._observe("safe")
+        self._observe("safe", self.enabled)
 
     def close_log(self) -> None:
         """Close the observation log, if any (later state changes go unlogged)."""
@@ -224,7 +234,7 @@ class SimCurrentPort(CurrentPort):
 
     def status(self) -> AmplifierStatus:
         return AmplifierStatus(
-            enabled=self.enabled,
+            enabled=self.output_allowed,
             thermal_fault=self.thermal_fault,
             fault=False,
             measured_a=self._seat.last_current_a,
@@ -268,6 +278,10 @@ class SimBackend(Backend):
         self._current.safe()
         self._current.close_log()
         self.is_open = False
+
+    def report_host_state(self, safe: bool, trips: int) -> None:
+        """While the host's watchdog holds the safe state the amplifier's E/S is low."""
+        self._current.host_safe = safe
 
     # Fault injection for tests and for commissioning drills.
     def stop_sensors(self) -> None:

@@ -44,7 +44,7 @@ from typing import Any, Self
 import structlog
 
 from drivers.link_backend import LinkBackend
-from drivers.opa549 import OPA549, AmplifierPort
+from drivers.opa549 import FAR_END_OFF_BITS, OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
 from drivers.sequence import SequenceTracker
 from drivers.speedgoat_protocol import (
@@ -196,7 +196,9 @@ class UdpSensorPort(SensorPort):
             self._backend.counts["read_timeouts"] += 1
             return None
         self._backend.amplifier_port.report(
-            thermal=bool(packet.status & SampleStatus.AMPLIFIER_THERMAL), measured_a=packet.i_meas
+            thermal=bool(packet.status & SampleStatus.AMPLIFIER_THERMAL),
+            measured_a=packet.i_meas,
+            far_end_enabled=not packet.status & FAR_END_OFF_BITS,
         )
         return to_sample(packet, packet.seq, packet.t_ns * 1e-9, packet.i_meas, packet.status)
 

@@ -324,13 +324,53 @@ class SerialConfig:
     baudrate: int = fld(921600, lo=9600, hi=12000000)
 
 
+#: Largest stage transconductance [A/V]: the links carry the input voltage in 1 mV steps,
+#: and half a step must move the coil current by at most 1 mA.
+TRANSCONDUCTANCE_MAX_A_V = 2.0
+#: The OPA549's supply is at most +/-30 V; no input voltage beyond it means anything.
+AMPLIFIER_VOLTS_LIMIT_V = 30.0
+
+
 @section
 class AmplifierConfig:
-    """OPA549 power amplifier (DESIGN.md 10)."""
+    """OPA549 power amplifier behind the far end's DAC (DESIGN.md 10).
 
-    transconductance_a_v: float = fld(0.5, lo=0.0, lo_open=True, doc="amps per input volt")
-    offset_v: float = fld(0.0)
-    v_max: float = fld(10.0, lo=0.0, lo_open=True)
+    The whole-config check that these keys map every voltage the driver can emit into
+    [0, ``watchdog.i_max_a``] is :func:`drivers.opa549.check_stage`, run by
+    :meth:`Config.validate`.
+    """
+
+    transconductance_a_v: float = fld(
+        0.5, lo=0.01, hi=TRANSCONDUCTANCE_MAX_A_V, doc="amps per input volt of the stage"
+    )
+    offset_v: float = fld(
+        0.0,
+        lo=-AMPLIFIER_VOLTS_LIMIT_V,
+        hi=AMPLIFIER_VOLTS_LIMIT_V,
+        doc="input volts at 0 A; within v_min..v_max",
+    )
+    v_min: float = fld(
+        -10.0,
+        lo=-AMPLIFIER_VOLTS_LIMIT_V,
+        hi=AMPLIFIER_VOLTS_LIMIT_V,
+        doc="lowest voltage the far end's DAC can put on the amplifier input",
+    )
+    v_max: float = fld(
+        10.0,
+        lo=-AMPLIFIER_VOLTS_LIMIT_V,
+        hi=AMPLIFIER_VOLTS_LIMIT_V,
+        doc="highest voltage the far end's DAC can put on the amplifier input",
+    )
+    status_timeout_s: float = fld(
+        0.005,
+        lo=0.002,
+        hi=0.05,
+        doc="oldest far-end status accepted, and longest the far end may take to confirm E/S",
+    )
+
+    def validate(self, prefix: str) -> None:
+        if not self.v_min < self.v_max:
+            raise ConfigError(f"{prefix}.v_min", "must be below v_max", f"< {self.v_max}")
 
 
 @section
@@ -358,6 +398,15 @@ class Config:
     runtime: RuntimeConfig = fld(RuntimeConfig())
     recorder: RecorderConfig = fld(RecorderConfig())
     backend: BackendConfig = fld(BackendConfig())
+
+    def validate(self, prefix: str) -> None:
+        # The amplifier's keys are only safe together with the current limit: the stage
+        # check lives with the driver that emits the voltages (imported here, not at the
+        # top, because the drivers import this module).
+        from drivers.opa549 import check_stage
+
+        where = f"{prefix}.backend.amplifier" if prefix else "backend.amplifier"
+        check_stage(self.backend.amplifier, self.watchdog.i_max_a, where)
 
 
 DEFAULT_CONFIG_NAME = "paper.yaml"

@@ -38,7 +38,7 @@ class FakeBoard(ABC):
     def __init__(self, config: Config, log: EventLog, heartbeat_timeout_s: float) -> None:
         self.period_s = config.runtime.period_s
         self.log = log
-        self.amplifier = OPA549(config.backend.amplifier)
+        self.amplifier = OPA549(config.backend.amplifier, config.watchdog.i_max_a)
         self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
         self.pacer = Pacer(self.period_s)
         self.stop_event = threading.Event()

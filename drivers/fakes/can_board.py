@@ -77,7 +77,7 @@ class FakeCanBoard(FakeBoard):
                 self.superseded += 1
             newest = setpoint
         if newest is not None:
-            amps = self.amplifier.output_current(newest.amp_volts)
+            amps = self.amplifier.coil_current(newest.amp_volts)
             self.far.command(amps, newest.enable, now)
 
     def send_frames(self) -> None:

@@ -12,7 +12,10 @@ Log events (dicts, optionally written as JSON lines), all with ``t`` on
 
 ``applied``
     The applied current changed: ``current_a`` and ``cause`` (``command``, ``heartbeat``,
-    ``disabled``, ``thermal``, ``no_command``).
+    ``disabled``, ``thermal``, ``no_command``). A host that disabled the amplifier before
+    it fell silent (a safe stop) leaves ``disabled`` as the last cause: the heartbeat
+    timeout that follows changes nothing that is applied, and is logged only as a
+    ``heartbeat_timeout`` event.
 ``heartbeat_timeout``
     No command for ``heartbeat_timeout_s``: ``last_command_t``, ``silence_s``.
 
@@ -171,7 +174,8 @@ class FarEnd:
                 self.timed_out = True
                 self.heartbeat_timeouts += 1
                 self.log.emit("heartbeat_timeout", now, last_command_t=last, silence_s=now - last)
-            return 0.0, "heartbeat"
+            # The host's last word was E/S low: the amplifier was off before the silence.
+            return 0.0, "heartbeat" if self.enabled else "disabled"
         if self.thermal:
             return 0.0, "thermal"
         if not self.enabled:

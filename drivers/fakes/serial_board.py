@@ -85,7 +85,7 @@ class FakeSerialBoard(FakeBoard):
                     self.superseded += 1
                 newest = frame
         if newest is not None:
-            amps = self.amplifier.output_current(newest.dac_mv / 1000.0)
+            amps = self.amplifier.coil_current(newest.dac_mv / 1000.0)
             self.far.command(amps, bool(newest.flags & FLAG_ENABLE), now)
 
     def send_frames(self) -> None:

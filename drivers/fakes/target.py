@@ -70,7 +70,7 @@ class FakeTarget:
     ) -> None:
         self.period_s = config.runtime.period_s
         self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
-        self.amplifier = OPA549(config.backend.amplifier)
+        self.amplifier = OPA549(config.backend.amplifier, config.watchdog.i_max_a)
         self.log = log
         self.bind_address = bind
         self.peer_address = peer
@@ -138,8 +138,8 @@ class FakeTarget:
                 newest = packet
         if newest is not None:
             # The analog out drives the OPA549 input: what flows is what the volts make,
-            # through the same stage model the host used to compute them.
-            amps = self.amplifier.output_current(newest.amp_volts)
+            # saturated at the analog out's range, through the host's stage model.
+            amps = self.amplifier.coil_current(newest.amp_volts)
             self.far.command(amps, newest.amplifier_enabled, now)
             self.last_command = newest
             lag = (self.seq - newest.echo_seq) & 0xFFFFFFFF

@@ -36,13 +36,15 @@ def test_commanded_current_reaches_the_fake_through_the_amplifier_volts(transpor
     with running_link(transport, channel=f"links-{transport}") as link:
         link.backend.current.enable()
         assert link.loop(0.5, 1.5) > 100
+        # Right after a read: the far end's status is fresh and confirms E/S high.
+        assert link.backend.sensors.read(0.1) is not None
+        status = link.backend.current.status()
+        assert status.enabled and not status.fault
         time.sleep(0.01)
         applied = link.log.of("applied")
         # 1.5 A -> 3.0 V at 0.5 A/V on the host, 3.0 V -> 1.5 A in the fake's stage model.
         assert applied and applied[0]["current_a"] == pytest.approx(1.5, abs=1e-3)
         assert applied[0]["cause"] == "command"
-        status = link.backend.current.status()
-        assert status.enabled and not status.fault
 
 
 def test_no_current_reaches_the_fake_before_enable(transport: str) -> None:

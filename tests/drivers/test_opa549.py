@@ -10,6 +10,7 @@ import pytest
 from drivers.opa549 import OPA549, AmplifierPort
 from hal import HalConnectionError
 from seatctl.config import AmplifierConfig, build_section
+from seatctl.errors import ConfigError
 
 
 def _amp(**fields: Any) -> AmplifierConfig:
@@ -31,9 +32,25 @@ class RecordingLink:
         return self.deliver
 
 
-def make_port(**amp: float) -> tuple[AmplifierPort, RecordingLink]:
+class ManualClock:
+    """A monotonic clock the test moves by hand."""
+
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def make_port(
+    clock: ManualClock | None = None, **amp: float
+) -> tuple[AmplifierPort, RecordingLink]:
+    """A port on a recording link whose far end has just reported a healthy, enabled stage
+    (on ``clock``, which stands still unless the test moves it)."""
     link = RecordingLink()
-    return AmplifierPort(OPA549(_amp(**amp)), link), link
+    port = AmplifierPort(OPA549(_amp(**amp)), link, clock=clock or ManualClock())
+    port.report(thermal=False, far_end_enabled=True)
+    return port, link
 
 
 def test_input_volts_follow_transconductance_and_offset() -> None:
@@ -44,10 +61,40 @@ def test_input_volts_follow_transconductance_and_offset() -> None:
     assert amp.input_volts(0.0) == pytest.approx(0.25)
 
 
-def test_input_volts_clip_at_the_dac_range() -> None:
-    amp = OPA549(_amp(transconductance_a_v=0.1, offset_v=0.0, v_max=10.0))
-    assert amp.input_volts(2.0) == 10.0  # 20 V asked, 10 V possible
-    assert amp.input_volts(-5.0) == -10.0
+def test_input_volts_clip_to_the_voltages_of_zero_to_i_max() -> None:
+    amp = OPA549(_amp(transconductance_a_v=0.25, offset_v=1.0, v_max=10.0), i_max_a=1.5)
+    # By hand: 0 A at the 1 V offset, 1.5 A at 1 + 1.5 / 0.25 = 7 V (below the DAC's 10 V).
+    assert amp.input_volts(5.0) == pytest.approx(7.0)
+    assert amp.input_volts(math.inf) == pytest.approx(7.0)
+    for bad in (-5.0, -math.inf, math.nan, 0.0):
+        assert amp.input_volts(bad) == 1.0  # never below the offset: no negative current
+    assert amp.current_range_a() == (0.0, pytest.approx(1.5))
+
+
+def test_the_fakes_dac_saturates_at_its_range() -> None:
+    amp = OPA549(_amp(transconductance_a_v=0.5, offset_v=0.0, v_min=-2.0, v_max=8.0))
+    assert amp.coil_current(20.0) == pytest.approx(4.0)  # 8 V at most: 0.5 * 8
+    assert amp.coil_current(-20.0) == pytest.approx(-1.0)  # -2 V at least
+
+
+@pytest.mark.parametrize(
+    ("offset_v", "makes"), [(-15.0, "2.5 A"), (-10.5, "0.25 A"), (10.5, "-0.25 A")]
+)
+def test_an_offset_outside_the_dac_range_is_refused_with_the_current_it_would_make(
+    offset_v: float, makes: str
+) -> None:
+    # A dropped decimal point (-0.15 -> -15): 0 A would need -15 V, the DAC stops at -10 V,
+    # and -10 V makes 0.5 A/V * 5 V = 2.5 A.
+    with pytest.raises(ConfigError, match=r"backend\.amplifier\.offset_v") as err:
+        OPA549(_amp(offset_v=offset_v))
+    assert makes in str(err.value) and "-10..10 V" in str(err.value)
+
+
+def test_a_dac_that_cannot_reach_i_max_is_refused() -> None:
+    with pytest.raises(ConfigError, match=r"backend\.amplifier\.v_max") as err:
+        OPA549(_amp(transconductance_a_v=0.1, offset_v=0.0, v_max=10.0))
+    assert "1 A" in str(err.value) and ">= 20 V" in str(err.value)
+    OPA549(_amp(transconductance_a_v=0.1, offset_v=0.0, v_max=10.0), i_max_a=1.0)
 
 
 def test_disabled_port_sends_zero_with_es_low() -> None:
@@ -147,3 +194,64 @@ def test_safe_tries_again_when_its_frame_is_refused() -> None:
     link.deliver = False
     port.safe()
     assert link.sent[-2:] == [(0.0, 0.0, False), (0.0, 0.0, False)]
+
+
+def test_no_status_yet_holds_zero_with_es_low_and_reports_a_fault() -> None:
+    link = RecordingLink()
+    port = AmplifierPort(OPA549(_amp()), link, clock=ManualClock())
+    port.enable()
+    port.write(1.0)
+    assert link.sent[-1] == (0.0, 0.0, False)
+    assert port.status().fault and not port.status().enabled
+
+
+def test_a_stale_status_trips_and_a_fresh_one_lets_current_flow_again() -> None:
+    clock = ManualClock()
+    port, link = make_port(clock)
+    port.enable()
+    port.write(1.0)
+    assert link.sent[-1][2] and not port.status().fault
+    clock.now_s += 0.0049  # within the 5 ms default
+    assert not port.status().fault
+    clock.now_s += 0.0002
+    assert port.status().fault
+    port.write(1.0)
+    assert link.sent[-1] == (0.0, 0.0, False)
+    assert port.counts["amp_status_stale"] == 1
+    port.report(thermal=False, far_end_enabled=True)
+    assert not port.status().fault
+    port.write(1.0)
+    assert link.sent[-1][0] == pytest.approx(1.0)
+
+
+def test_a_far_end_that_stays_off_under_es_high_is_a_fault_after_the_grace() -> None:
+    clock = ManualClock()
+    port, link = make_port(clock)
+    port.report(thermal=False, far_end_enabled=False)  # still off from before the enable
+    port.enable()
+    port.write(1.0)
+    assert link.sent[-1][2]
+    for _ in range(4):  # the far end answers within a tick or two on a healthy link
+        clock.now_s += 0.001
+        port.report(thermal=False, far_end_enabled=False)
+        assert not port.status().fault
+    clock.now_s += 0.0011
+    port.report(thermal=False, far_end_enabled=False)  # e.g. its heartbeat timed out
+    assert port.status().fault
+    assert port.counts["amp_far_end_off"] == 1
+    port.report(thermal=False, far_end_enabled=True)
+    assert not port.status().fault
+
+
+def test_the_host_watchdog_latch_drives_es_low_until_it_clears() -> None:
+    port, link = make_port()
+    port.enable()
+    port.write(1.0)
+    assert link.sent[-1][2]
+    port.host_safe = True
+    port.write(0.0)
+    assert link.sent[-1] == (0.0, 0.0, False)
+    assert not port.status().enabled
+    port.host_safe = False
+    port.write(1.0)
+    assert link.sent[-1] == (pytest.approx(1.0), pytest.approx(2.0), True)

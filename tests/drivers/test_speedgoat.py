@@ -162,7 +162,7 @@ def test_command_packet_carries_volts_flags_trips_and_echo(rig: Rig) -> None:
     rig.target.sendto(pack_sensor(SensorPacket(41, 0, 0.0, 0.0, 0.0, 0.0, 0)), rig.host)
     time.sleep(0.01)
     assert rig.backend.sensors.read(0.0) is not None
-    rig.backend.report_host_state(safe=True, trips=3)
+    rig.backend.report_host_state(safe=False, trips=3)
     rig.backend.current.enable()
     rig.backend.current.write(1.25)
     time.sleep(0.01)
@@ -171,9 +171,14 @@ def test_command_packet_carries_volts_flags_trips_and_echo(rig: Rig) -> None:
     cmd = decode_command(data)
     assert not isinstance(cmd, type(None))
     assert cmd.echo_seq == 41 and cmd.trips == 3  # type: ignore[union-attr]
-    assert cmd.flags == 0b11  # type: ignore[union-attr]
+    assert cmd.flags == 0b01  # type: ignore[union-attr]
     # 1.25 A / 0.5 A/V + 0 V offset = 2.5 V (the default stage)
     assert cmd.amp_volts == pytest.approx(2.5) and cmd.current_a == pytest.approx(1.25)  # type: ignore[union-attr]
+    # While the host's watchdog holds the safe state: host-safe set and E/S low.
+    rig.backend.report_host_state(safe=True, trips=4)
+    rig.backend.current.write(0.0)
+    cmd = decode_command(rig.target.recvfrom(64)[0])
+    assert cmd.flags == 0b10 and cmd.trips == 4  # type: ignore[union-attr]
 
 
 def test_bad_address_is_a_configuration_error() -> None:
