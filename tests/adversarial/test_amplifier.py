@@ -327,8 +327,9 @@ def test_a_far_end_that_stops_hearing_the_host_trips_it(kind: str) -> None:
     assert rig.log.of("heartbeat_timeout"), "the far end never timed out"
     trips, counters = result["watchdog_trips"], result["backend_counters"]
     print(f"\n{kind}: far end off under E/S high: trips {trips}, "
-          f"amp_far_end_off {counters['amp_far_end_off']}")  # fmt: skip
-    assert trips["amplifier"] >= 1 and counters["amp_far_end_off"] >= 1
+          f"amp_far_end_off {counters.get('amp_far_end_off')}")  # fmt: skip
+    assert trips["amplifier"] >= 1
+    assert counters["amp_far_end_off"] >= 1
     assert '"amplifier_far_end_off"' in result["stderr"]
 
 
