@@ -17,8 +17,8 @@ backend:
     v_min: -10.0               # lowest volts the analog out puts out
     v_max: 10.0                # highest volts it puts out; offset_v must lie in v_min..v_max and
                                # offset_v + watchdog.i_max_a / transconductance_a_v <= v_max
-    status_timeout_s: 0.005    # far-end status older than this (or E/S high not confirmed
-                               # within it) trips the watchdog on `amplifier`
+    status_timeout_s: 0.010    # far-end status (every 1 ms) older than this, or E/S high not
+                               # confirmed within it, trips the watchdog on `amplifier`
 
 runtime:
   pacing: input                # the target's sensor packets pace the loop

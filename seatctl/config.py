@@ -362,7 +362,7 @@ class AmplifierConfig:
         doc="highest voltage the far end's DAC can put on the amplifier input",
     )
     status_timeout_s: float = fld(
-        0.005,
+        0.010,
         lo=0.002,
         hi=0.05,
         doc="oldest far-end status accepted, and longest the far end may take to confirm E/S",

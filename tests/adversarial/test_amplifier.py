@@ -304,7 +304,7 @@ def test_can_board_status_that_stops_mid_run_trips_within_the_timeout() -> None:
     assert all(e["current_a"] == 0.0 for e in after), after[:5]  # held until the stop
     latency_s = drop["t"] - t_cut
     print(f"\nCAN status cut -> 0 A at the board in {latency_s * 1e3:.1f} ms "
-          f"(timeout 5 ms; fake's own clock)")  # fmt: skip
+          f"(timeout 10 ms; fake's own clock)")  # fmt: skip
     assert latency_s < 0.5  # a 10x-loose guard; the figure is printed
     assert result["watchdog_trips"]["amplifier"] >= 1
     assert result["backend_counters"]["amp_status_stale"] >= 1

@@ -18,7 +18,12 @@ PERIOD_S = 0.001
 
 def main(overrides: list[str]) -> None:
     """Open the backend the overrides name and command ``CURRENT_A`` forever."""
-    config = load_config(None, ["runtime.pacing=clock", *overrides])
+    # A stand-in, not the daemon: it has no watchdog to ride out a fake descheduled for
+    # longer than the status timeout, so it waits for the far end's status as long as the
+    # far end waits for its heartbeat.
+    config = load_config(
+        None, ["runtime.pacing=clock", "backend.amplifier.status_timeout_s=0.05", *overrides]
+    )
     backend = backend_class(config.backend.name).from_config(config)
     backend.open()
     backend.current.enable()

@@ -207,11 +207,11 @@ def test_no_status_yet_holds_zero_with_es_low_and_reports_a_fault() -> None:
 
 def test_a_stale_status_trips_and_a_fresh_one_lets_current_flow_again() -> None:
     clock = ManualClock()
-    port, link = make_port(clock)
+    port, link = make_port(clock, status_timeout_s=0.005)
     port.enable()
     port.write(1.0)
     assert link.sent[-1][2] and not port.status().fault
-    clock.now_s += 0.0049  # within the 5 ms default
+    clock.now_s += 0.0049  # within the 5 ms timeout
     assert not port.status().fault
     clock.now_s += 0.0002
     assert port.status().fault
@@ -226,7 +226,7 @@ def test_a_stale_status_trips_and_a_fresh_one_lets_current_flow_again() -> None:
 
 def test_a_far_end_that_stays_off_under_es_high_is_a_fault_after_the_grace() -> None:
     clock = ManualClock()
-    port, link = make_port(clock)
+    port, link = make_port(clock, status_timeout_s=0.005)
     port.report(thermal=False, far_end_enabled=False)  # still off from before the enable
     port.enable()
     port.write(1.0)
