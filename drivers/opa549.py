@@ -422,6 +422,17 @@ class AmplifierPort(CurrentPort):
             self.thermal_fault = thermal
         self.measured_a = measured_a
 
+    def report_status_bits(self, status: int, measured_a: float = math.nan) -> None:
+        """:meth:`report` from a :class:`hal.SampleStatus` word (the UDP sensor packet's
+        and the serial board's status): thermal, board fault, and whether the far end is
+        driving the amplifier (neither ``AMPLIFIER_DISABLED`` nor ``FAR_END_SAFE``)."""
+        self.report(
+            thermal=bool(status & SampleStatus.AMPLIFIER_THERMAL),
+            measured_a=measured_a,
+            fault=bool(status & SampleStatus.AMPLIFIER_FAULT),
+            far_end_enabled=not status & FAR_END_OFF_BITS,
+        )
+
     def mark_link_fault(self, reason: str) -> None:
         """The link failed: hold 0 A and E/S low until :meth:`enable` is called again."""
         if not self.link_fault:

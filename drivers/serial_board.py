@@ -31,7 +31,7 @@ import structlog
 
 from drivers.can_protocol import seq16_step
 from drivers.link_backend import LinkBackend
-from drivers.opa549 import FAR_END_OFF_BITS, OPA549, AmplifierPort
+from drivers.opa549 import OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
 from drivers.sequence import SequenceTracker
 from drivers.serial_protocol import (
@@ -43,7 +43,7 @@ from drivers.serial_protocol import (
     SetpointFrame,
     pack_setpoint,
 )
-from hal import HalConnectionError, Sample, SampleStatus, SensorPort
+from hal import HalConnectionError, Sample, SensorPort
 from seatctl.config import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.serial_board")
@@ -125,12 +125,7 @@ class SerialSensorPort(SensorPort):
         if frame is None:
             counts["read_timeouts"] += 1
             return None
-        backend.amplifier_port.report(
-            thermal=bool(frame.status & SampleStatus.AMPLIFIER_THERMAL),
-            measured_a=frame.i_meas,
-            fault=bool(frame.status & SampleStatus.AMPLIFIER_FAULT),
-            far_end_enabled=not frame.status & FAR_END_OFF_BITS,
-        )
+        backend.amplifier_port.report_status_bits(frame.status, frame.i_meas)
         return to_sample(frame, self.sequence.extended, time.monotonic(), frame.i_meas,
                          frame.status)  # fmt: skip
 

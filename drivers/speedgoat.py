@@ -44,7 +44,7 @@ from typing import Any, Self
 import structlog
 
 from drivers.link_backend import LinkBackend
-from drivers.opa549 import FAR_END_OFF_BITS, OPA549, AmplifierPort
+from drivers.opa549 import OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
 from drivers.sequence import SequenceTracker
 from drivers.speedgoat_protocol import (
@@ -58,7 +58,7 @@ from drivers.speedgoat_protocol import (
     pack_command,
     seq_advances,
 )
-from hal import HalConfigurationError, HalConnectionError, Sample, SampleStatus, SensorPort
+from hal import HalConfigurationError, HalConnectionError, Sample, SensorPort
 from seatctl.config import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.speedgoat")
@@ -195,11 +195,7 @@ class UdpSensorPort(SensorPort):
         if packet is None:
             self._backend.counts["read_timeouts"] += 1
             return None
-        self._backend.amplifier_port.report(
-            thermal=bool(packet.status & SampleStatus.AMPLIFIER_THERMAL),
-            measured_a=packet.i_meas,
-            far_end_enabled=not packet.status & FAR_END_OFF_BITS,
-        )
+        self._backend.amplifier_port.report_status_bits(packet.status, packet.i_meas)
         return to_sample(packet, packet.seq, packet.t_ns * 1e-9, packet.i_meas, packet.status)
 
 
