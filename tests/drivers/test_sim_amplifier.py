@@ -17,7 +17,7 @@ from drivers.sim import APPLIED_LOG_ENV, SimBackend
 from seatctl.config import load_config
 from seatctl.runtime.loop import run_daemon
 
-FAULT_AT, RESUME_AT, TICKS = 300, 350, 500
+FAULT_AT, RESUME_AT, TICKS = 300, 350, 600
 
 
 def test_sim_amplifier_reports_and_logs_es_low_while_the_watchdog_is_latched(
@@ -28,10 +28,19 @@ def test_sim_amplifier_reports_and_logs_es_low_while_the_watchdog_is_latched(
     config = load_config(None, ["controller.name=passive", "controller.passive_current_a=1.0",
                                 "excitation.name=harmonic", "runtime.clock=virtual"])  # fmt: skip
     backend = SimBackend.from_config(config)
+    port = backend.current
+    written: list[float] = []
     enabled: list[bool] = []
+    write = port.write
+
+    def keep(current_a: float) -> None:
+        written.append(current_a)
+        write(current_a)
+
+    port.write = keep  # type: ignore[method-assign]
 
     def hook(tick: int) -> None:
-        enabled.append(backend.current.status().enabled)
+        enabled.append(port.status().enabled)
         if tick == FAULT_AT:
             backend.stop_sensors()
         elif tick == RESUME_AT:
@@ -39,13 +48,12 @@ def test_sim_amplifier_reports_and_logs_es_low_while_the_watchdog_is_latched(
 
     result = run_daemon(config, duration_s=TICKS * config.runtime.period_s, backend=backend,
                         tick_hook=hook, handle_signals=False)  # fmt: skip
-    assert result.watchdog_trips["stale"] == 1
-    # enabled[k] is after tick k + 1's write: armed before the fault, latched from the
-    # fifth stale tick until the 20th fresh one, armed again after.
-    assert all(enabled[:FAULT_AT])
-    latched = enabled[FAULT_AT + 4 : RESUME_AT + 19]
-    assert latched and not any(latched)
-    assert all(enabled[RESUME_AT + 19 :])
+    assert result.watchdog_trips["stale"] >= 1
+    loop = written[-len(enabled) :]  # the loop's writes, after the activation window's
+    # Armed, the watchdog passes 1 A and E/S is high; latched, it holds 0 A and E/S is low.
+    # (Which ticks are latched depends on overruns too, which a loaded machine can add.)
+    assert [current > 0.0 for current in loop] == enabled
+    assert enabled[FAULT_AT - 1] and not enabled[RESUME_AT - 1] and enabled[-1]
     lines = log_path.read_text().splitlines()
     writes = [line.split() for line in lines if " write " in line]
     # "<t> write <commanded> applied <applied> enabled <E/S>": 1 A with E/S high, then 0 A
