@@ -171,6 +171,7 @@ class CanSensorPort(SensorPort):
                 if newest is not None:
                     backend.counts["rx_superseded"] += 1
                 newest = frame
+        backend.amplifier_port.note_read()
         if newest is None:
             backend.counts["read_timeouts"] += 1
             return None

@@ -241,6 +241,8 @@ class AmplifierPort(CurrentPort):
         self.measured_a = math.nan
         #: When the last far-end status was decoded (None: none yet), and what it said.
         self.status_t: float | None = None
+        #: When the transport last finished draining what had arrived (None: it does not say).
+        self.read_t: float | None = None
         self.far_end_enabled = False
         #: Since when every setpoint has gone out with E/S high (None: the last had it low).
         self.es_high_since: float | None = None
@@ -250,15 +252,25 @@ class AmplifierPort(CurrentPort):
         self.last_written_a = 0.0
         self.writes = 0
 
+    def _looked_at(self, now: float) -> float:
+        # Ages are judged at the last drain of the transport: between a read and this
+        # tick's write nothing new can have been decoded, and a host held off the CPU in
+        # between is a stall (the loop's to catch), not a far end gone quiet.
+        return self.read_t if self.read_t is not None else now
+
     def _status_stale(self, now: float) -> bool:
-        return self.status_t is None or now - self.status_t > self.status_timeout_s
+        if self.status_t is None:
+            return True
+        return self._looked_at(now) - self.status_t > self.status_timeout_s
 
     def _far_end_disagrees(self, now: float) -> bool:
         # The far end takes a tick or two to answer a rising E/S; longer than the status
         # timeout and it is not listening (heartbeat timeout, a board that switched off).
         since = self.es_high_since
         return (
-            since is not None and not self.far_end_enabled and now - since > self.status_timeout_s
+            since is not None
+            and not self.far_end_enabled
+            and self._looked_at(now) - since > self.status_timeout_s
         )
 
     def _allowed(self, now: float) -> bool:
@@ -421,6 +433,11 @@ class AmplifierPort(CurrentPort):
                 _log.warning("amplifier_thermal_cleared")
             self.thermal_fault = thermal
         self.measured_a = measured_a
+
+    def note_read(self) -> None:
+        """The transport has drained everything that had arrived (called at the end of each
+        sensor read, a sample or not): the status age is measured from here."""
+        self.read_t = self._clock()
 
     def report_status_bits(self, status: int, measured_a: float = math.nan) -> None:
         """:meth:`report` from a :class:`hal.SampleStatus` word (the UDP sensor packet's

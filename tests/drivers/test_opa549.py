@@ -255,3 +255,17 @@ def test_the_host_watchdog_latch_drives_es_low_until_it_clears() -> None:
     port.host_safe = False
     port.write(1.0)
     assert link.sent[-1] == (pytest.approx(1.0), pytest.approx(2.0), True)
+
+
+def test_the_status_age_is_judged_at_the_last_drain_of_the_transport() -> None:
+    clock = ManualClock()
+    port, link = make_port(clock, status_timeout_s=0.005)
+    port.enable()
+    port.note_read()
+    clock.now_s += 0.05  # the host is held off the CPU between its read and its write
+    port.write(1.0)
+    assert link.sent[-1][0] == pytest.approx(1.0) and not port.status().fault
+    port.note_read()  # the next drain brings nothing: now the far end has gone quiet
+    assert port.status().fault
+    port.write(1.0)
+    assert link.sent[-1] == (0.0, 0.0, False)
