@@ -16,7 +16,12 @@ occurrence and then every ``_LOG_EVERY`` th):
 - a receive that raises means the bus is gone: the link is faulted and
   :class:`hal.HalConnectionError` leaves ``read``;
 - sensor frames whose ``Seq`` does not advance (``reject_sequence``), payloads that do not
-  decode (``reject_decode``), identifiers this driver does not know (``rx_other``).
+  decode (``reject_decode``), identifiers this driver does not know (``rx_other``);
+- no ``SEAT_BOARD_STATUS`` decoded for ``backend.amplifier.status_timeout_s`` (none at
+  all: a board sending it on another identifier), or a board that reports ``AmpEnabled``
+  off or ``HeartbeatTimeout`` while the host has held E/S high for that long: the
+  amplifier port holds 0 A with E/S low or reports ``fault`` (``amp_status_stale``,
+  ``amp_far_end_off``), and the host watchdog trips on ``amplifier``.
 
 Pacing works as on the UDP link: ``input`` blocks up to the timeout for a sensor frame,
 ``clock`` drains without blocking; either returns the newest and counts the older ones as

@@ -54,6 +54,8 @@ def test_v_max_beyond_the_dbc_range_is_a_configuration_error() -> None:
 
     with pytest.raises(HalConfigurationError, match="v_max"):
         CanBackend.from_config(rig_config("backend.amplifier.v_max=12.0"))
+    with pytest.raises(HalConfigurationError, match="v_min"):
+        CanBackend.from_config(rig_config("backend.amplifier.v_min=-12.0"))
 
 
 def _open(channel: str) -> tuple[CanBackend, can.BusABC]:
