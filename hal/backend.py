@@ -91,7 +91,8 @@ class Backend(ABC):
     def report_host_state(self, safe: bool, trips: int) -> None:  # noqa: B027 - optional
         """Told before each write whether the host's watchdog holds the safe state and how
         many trips it has counted; links whose command carries them (the UDP command
-        packet's flags and trips fields) keep them for the next write."""
+        packet's flags and trips fields) keep them for the next write. While ``safe`` a
+        backend holds the amplifier's E/S low (every built-in one does), until it clears."""
 
     def __enter__(self) -> Self:
         self.open()
