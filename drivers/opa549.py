@@ -48,8 +48,9 @@ from seatctl.errors import ConfigError
 # that loads them has configured structlog (JSON lines or console) before opening a backend.
 _log = structlog.get_logger("drivers.opa549")
 
-#: How far from 0 A the current at a 0 A command may be, and how far short of the limit
-#: the top of the DAC may fall [A].
+#: How far short of ``i_max_a`` the DAC's top may fall [A]. (0 A itself is exact here: its
+#: voltage must be one the DAC can give; the links' 1 mV steps add at most 1 mA, see
+#: ``seatctl.config.TRANSCONDUCTANCE_MAX_A_V``.)
 CURRENT_TOLERANCE_A = 1e-3
 
 #: Sample-status bits of a far end whose amplifier is not driving current: E/S low there,
