@@ -176,10 +176,10 @@ class CanSensorPort(SensorPort):
                 if newest is not None:
                     backend.counts["rx_superseded"] += 1
                 newest = frame
-        backend.amplifier_port.note_read()
         if newest is None:
             backend.counts["read_timeouts"] += 1
             return None
+        backend.amplifier_port.note_sample()
         return to_sample(newest, self.sequence.extended, time.monotonic(),
                          backend.amplifier_port.measured_a, self.status_bits)  # fmt: skip
 

@@ -20,11 +20,14 @@ serial DAC board's frame), the same rules apply, so they live here once:
   and is logged on each edge. While it is set, nothing but 0 A leaves this port; once it
   clears, the port follows the host's commands again (the host watchdog's own latch
   decides when current may flow again);
-- the far end's status is part of the loop: with no status decoded for
-  ``status_timeout_s`` (or none yet) the port sends 0 A with E/S low and reports a fault;
-  a far end that says its amplifier is off (disabled, or holding 0 A after a heartbeat
-  timeout) while this port has driven E/S high for longer than ``status_timeout_s`` is a
-  fault too. The host watchdog trips on ``amplifier`` within a tick of either.
+- the far end's status is part of the loop: with none decoded yet, or none for
+  ``status_timeout_s`` before the newest sensor sample (a CAN board's status frame that
+  went missing while its sensor frames still arrive; on UDP and serial the status rides
+  in the sample, and a stream that stops is the watchdog's stale case), the port sends
+  0 A with E/S low and reports a fault; a far end that still says its amplifier is off
+  (disabled, or holding 0 A after a heartbeat timeout) in a status decoded more than
+  ``status_timeout_s`` after this port raised E/S is a fault too. The host watchdog trips
+  on ``amplifier`` within a tick of either.
 
 The OPA549's own current limit (ILIM) is a coarse backstop only; the software clamp in
 the watchdog is the limit. This module repeats a clamp to [0, ``i_max_a``] because a
@@ -242,8 +245,8 @@ class AmplifierPort(CurrentPort):
         self.measured_a = math.nan
         #: When the last far-end status was decoded (None: none yet), and what it said.
         self.status_t: float | None = None
-        #: When the transport last finished draining what had arrived (None: it does not say).
-        self.read_t: float | None = None
+        #: When the newest sensor sample was taken in (None: the transport does not say).
+        self.sample_t: float | None = None
         self.far_end_enabled = False
         #: Since when every setpoint has gone out with E/S high (None: the last had it low).
         self.es_high_since: float | None = None
@@ -253,25 +256,27 @@ class AmplifierPort(CurrentPort):
         self.last_written_a = 0.0
         self.writes = 0
 
-    def _looked_at(self, now: float) -> float:
-        # Ages are judged at the last drain of the transport: between a read and this
-        # tick's write nothing new can have been decoded, and a host held off the CPU in
-        # between is a stall (the loop's to catch), not a far end gone quiet.
-        return self.read_t if self.read_t is not None else now
-
     def _status_stale(self, now: float) -> bool:
         if self.status_t is None:
             return True
-        return self._looked_at(now) - self.status_t > self.status_timeout_s
+        # The status is judged against the newest sensor sample, which the far end sends
+        # with it: a status stream that stopped while samples still arrive is stale; when
+        # both stop, the samples are stale and the watchdog's stale check trips at its own
+        # tolerance; a host held off the CPU is a stall, the loop's to catch.
+        reference = self.sample_t if self.sample_t is not None else now
+        return reference - self.status_t > self.status_timeout_s
 
     def _far_end_disagrees(self, now: float) -> bool:
-        # The far end takes a tick or two to answer a rising E/S; longer than the status
-        # timeout and it is not listening (heartbeat timeout, a board that switched off).
-        since = self.es_high_since
+        # The far end takes a tick or two to answer a rising E/S. Judged on statuses it
+        # sent well after: one decoded more than the status timeout after E/S went high
+        # that still says "off" is a far end that does not listen (heartbeat timeout, a
+        # board that switched off), not one that is merely late.
+        since, status_t = self.es_high_since, self.status_t
         return (
             since is not None
+            and status_t is not None
             and not self.far_end_enabled
-            and self._looked_at(now) - since > self.status_timeout_s
+            and status_t - since > self.status_timeout_s
         )
 
     def _allowed(self, now: float) -> bool:
@@ -392,8 +397,8 @@ class AmplifierPort(CurrentPort):
     def status(self) -> AmplifierStatus:
         """Enable state, thermal and link faults, measured current as last read back.
 
-        ``fault`` also covers a far-end status older than ``status_timeout_s`` (or none
-        yet) and a far end that has not confirmed E/S high within that time.
+        ``fault`` also covers a missing or stale far-end status and a far end that has
+        not confirmed E/S high within ``status_timeout_s`` (see the module docstring).
         """
         now = self._clock()
         stale, disagrees = self._note_status(now)
@@ -435,15 +440,17 @@ class AmplifierPort(CurrentPort):
             self.thermal_fault = thermal
         self.measured_a = measured_a
 
-    def note_read(self) -> None:
-        """The transport has drained everything that had arrived (called at the end of each
-        sensor read, a sample or not): the status age is measured from here."""
-        self.read_t = self._clock()
+    def note_sample(self) -> None:
+        """A sensor sample was taken in (the CAN link, whose status is a frame of its own,
+        calls this for every sample it returns): the status age is measured from here."""
+        self.sample_t = self._clock()
 
     def report_status_bits(self, status: int, measured_a: float = math.nan) -> None:
         """:meth:`report` from a :class:`hal.SampleStatus` word (the UDP sensor packet's
         and the serial board's status): thermal, board fault, and whether the far end is
-        driving the amplifier (neither ``AMPLIFIER_DISABLED`` nor ``FAR_END_SAFE``)."""
+        driving the amplifier (neither ``AMPLIFIER_DISABLED`` nor ``FAR_END_SAFE``). The
+        status rides in the sample, so it is as fresh as the sample."""
+        self.note_sample()
         self.report(
             thermal=bool(status & SampleStatus.AMPLIFIER_THERMAL),
             measured_a=measured_a,

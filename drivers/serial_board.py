@@ -117,7 +117,6 @@ class SerialSensorPort(SensorPort):
                 with contextlib.suppress(InterruptedError):
                     select.select([port.fileno()], [], [], remaining)
                 frame = self._drain(port)
-        backend.amplifier_port.note_read()
         rejects = self.decoder.rejects
         counts = backend.counts
         counts["reject_crc"] = rejects["crc"]

@@ -192,7 +192,6 @@ class UdpSensorPort(SensorPort):
                     select.select([sock], [], [], remaining)
                 self._drain(sock)
                 packet = self._take()
-        self._backend.amplifier_port.note_read()
         if packet is None:
             self._backend.counts["read_timeouts"] += 1
             return None

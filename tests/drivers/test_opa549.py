@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from drivers.opa549 import OPA549, AmplifierPort
-from hal import HalConnectionError
+from hal import HalConnectionError, SampleStatus
 from seatctl.config import AmplifierConfig, build_section
 from seatctl.errors import ConfigError
 
@@ -257,15 +257,31 @@ def test_the_host_watchdog_latch_drives_es_low_until_it_clears() -> None:
     assert link.sent[-1] == (pytest.approx(1.0), pytest.approx(2.0), True)
 
 
-def test_the_status_age_is_judged_at_the_last_drain_of_the_transport() -> None:
+def test_the_status_age_is_judged_against_the_newest_sensor_sample() -> None:
     clock = ManualClock()
     port, link = make_port(clock, status_timeout_s=0.005)
     port.enable()
-    port.note_read()
-    clock.now_s += 0.05  # the host is held off the CPU between its read and its write
+    port.note_sample()
+    clock.now_s += 0.05  # nothing arrives at all (or the host is held off the CPU)
     port.write(1.0)
+    # Not the status check's case: the watchdog's stale samples (or the stall) trip on it.
     assert link.sent[-1][0] == pytest.approx(1.0) and not port.status().fault
-    port.note_read()  # the next drain brings nothing: now the far end has gone quiet
+    port.note_sample()  # sensor frames arrive again, but no status came with them
     assert port.status().fault
     port.write(1.0)
     assert link.sent[-1] == (0.0, 0.0, False)
+
+
+def test_a_status_carried_in_the_sample_is_as_fresh_as_the_sample() -> None:
+    clock = ManualClock()
+    port, link = make_port(clock, status_timeout_s=0.005)
+    port.enable()
+    port.report_status_bits(0, measured_a=0.0)
+    clock.now_s += 0.05
+    port.report_status_bits(0, measured_a=0.0)
+    assert not port.status().fault
+    port.write(1.0)
+    assert link.sent[-1][2]
+    clock.now_s += 0.02  # the far end's heartbeat timed out: FAR_END_SAFE in its samples
+    port.report_status_bits(int(SampleStatus.FAR_END_SAFE | SampleStatus.AMPLIFIER_DISABLED))
+    assert port.status().fault
