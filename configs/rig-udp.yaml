@@ -16,9 +16,13 @@ backend:
                                #   head -c 32 /dev/urandom > link.key && chmod 600 link.key
                                # Only the path goes here, never the key itself.
   amplifier:                   # OPA549 stage behind the target's analog out
-    transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage)
+    transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage), <= 2
     offset_v: 0.0              # input volts at 0 A (measure it with the coil connected)
-    v_max: 10.0                # analog out range, +/- V
+    v_min: -10.0               # lowest volts the analog out puts out
+    v_max: 10.0                # highest volts it puts out; offset_v must lie in v_min..v_max and
+                               # offset_v + watchdog.i_max_a / transconductance_a_v <= v_max
+    status_timeout_s: 0.010    # far-end status (every 1 ms) older than this, or E/S high not
+                               # confirmed within it, trips the watchdog on `amplifier`
 
 runtime:
   pacing: input                # the target's sensor packets pace the loop

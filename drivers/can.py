@@ -16,7 +16,12 @@ occurrence and then every ``_LOG_EVERY`` th):
 - a receive that raises means the bus is gone: the link is faulted and
   :class:`hal.HalConnectionError` leaves ``read``;
 - sensor frames whose ``Seq`` does not advance (``reject_sequence``), payloads that do not
-  decode (``reject_decode``), identifiers this driver does not know (``rx_other``).
+  decode (``reject_decode``), identifiers this driver does not know (``rx_other``);
+- no ``SEAT_BOARD_STATUS`` decoded for ``backend.amplifier.status_timeout_s`` (none at
+  all: a board sending it on another identifier), or a board that reports ``AmpEnabled``
+  off or ``HeartbeatTimeout`` while the host has held E/S high for that long: the
+  amplifier port holds 0 A with E/S low or reports ``fault`` (``amp_status_stale``,
+  ``amp_far_end_off``), and the host watchdog trips on ``amplifier``.
 
 Pacing works as on the UDP link: ``input`` blocks up to the timeout for a sensor frame,
 ``clock`` drains without blocking; either returns the newest and counts the older ones as
@@ -98,7 +103,9 @@ class CanSensorPort(SensorPort):
             backend.bump("status_alive_errors")  # a board whose counter froze is hung
         self._status_alive = status.alive
         board_fault = bool(status.faults & (FAULT_OVERCURRENT | FAULT_SUPPLY))
-        backend.amplifier_port.report(status.thermal, status.measured_a, board_fault)
+        far_end_enabled = status.amp_enabled and not status.heartbeat_timeout
+        backend.amplifier_port.report(status.thermal, status.measured_a, board_fault,
+                                      far_end_enabled)  # fmt: skip
         bits = 0
         if status.thermal:
             bits |= SampleStatus.AMPLIFIER_THERMAL
@@ -172,6 +179,7 @@ class CanSensorPort(SensorPort):
         if newest is None:
             backend.counts["read_timeouts"] += 1
             return None
+        backend.amplifier_port.note_sample()
         return to_sample(newest, self.sequence.extended, time.monotonic(),
                          backend.amplifier_port.measured_a, self.status_bits)  # fmt: skip
 
@@ -232,10 +240,11 @@ class CanBackend(LinkBackend[can.BusABC]):
         self.config = can_config
         self.codec = BoardCodec(can_config.dbc)
         lo, hi = self.codec.signal_range(self.codec.setpoint, "AmpVolts")
-        if amplifier.v_max > hi or -amplifier.v_max < lo:
+        if amplifier.v_max > hi or amplifier.v_min < lo:
+            key = "v_max" if amplifier.v_max > hi else "v_min"
             raise HalConfigurationError(
-                f"backend.amplifier.v_max: {amplifier.v_max} V exceeds the DBC's AmpVolts "
-                f"range {lo}..{hi} V"
+                f"backend.amplifier.{key}: the DAC range {amplifier.v_min}..{amplifier.v_max}"
+                f" V exceeds the DBC's AmpVolts range {lo}..{hi} V"
             )
         self.send_timeout_s = can_config.send_timeout_s
         self._sensors = CanSensorPort(self)

@@ -43,7 +43,7 @@ from drivers.serial_protocol import (
     SetpointFrame,
     pack_setpoint,
 )
-from hal import HalConnectionError, Sample, SampleStatus, SensorPort
+from hal import HalConnectionError, Sample, SensorPort
 from seatctl.config import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.serial_board")
@@ -125,11 +125,7 @@ class SerialSensorPort(SensorPort):
         if frame is None:
             counts["read_timeouts"] += 1
             return None
-        backend.amplifier_port.report(
-            thermal=bool(frame.status & SampleStatus.AMPLIFIER_THERMAL),
-            measured_a=frame.i_meas,
-            fault=bool(frame.status & SampleStatus.AMPLIFIER_FAULT),
-        )
+        backend.amplifier_port.report_status_bits(frame.status, frame.i_meas)
         return to_sample(frame, self.sequence.extended, time.monotonic(), frame.i_meas,
                          frame.status)  # fmt: skip
 

@@ -63,7 +63,7 @@ from drivers.speedgoat_protocol import (
     pack_command,
     packet_size,
 )
-from hal import HalConfigurationError, HalConnectionError, Sample, SampleStatus, SensorPort
+from hal import HalConfigurationError, HalConnectionError, Sample, SensorPort
 from seatctl.config import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.speedgoat")
@@ -226,9 +226,7 @@ class UdpSensorPort(SensorPort):
         if packet is None:
             self._backend.counts["read_timeouts"] += 1
             return None
-        self._backend.amplifier_port.report(
-            thermal=bool(packet.status & SampleStatus.AMPLIFIER_THERMAL), measured_a=packet.i_meas
-        )
+        self._backend.amplifier_port.report_status_bits(packet.status, packet.i_meas)
         return to_sample(packet, packet.seq, packet.t_ns * 1e-9, packet.i_meas, packet.status)
 
 
