@@ -1,17 +1,28 @@
-"""Delay calibration: sweep the ABC-C compensator window tau_c and keep the best (paper 4.2).
+"""Delay calibration: measure the actuator's delay, sweep ABC-C's tau_c (paper 4.2).
 
-The paper measures its loop's delay by running ABC-C under a 2 Hz harmonic base
-excitation with a range of delay parameters and keeping the one that minimises the seat
-acceleration and the relative displacement (paper 4.2, Fig. 18; it found 40 ms).
-:func:`calibrate_delay` does the same on any backend (with abcc's release limit on, the
-chosen tau_c also covers the lag that limit adds, so it is a tuning, not a delay):
+Two measurements, both on any backend:
 
-1. a passive run (the normaliser of the score) and an ABC run (what compensation buys),
-2. ABC-C on a coarse grid of tau_c,
-3. ABC-C on a finer grid around the coarse optimum.
+1. **The actuator's delay** (transport delay + coil lag), by an identification trial
+   (:mod:`seatctl.delay_probe`): under the sweep's excitation the daemon plays a random
+   telegraph current between 0 A and I_max under its watchdog, and
+   :func:`seatctl.delay_fit.fit_actuator_delay` fits the delay and the lag to the seat's
+   acceleration. This is what the loop really has, whatever the law's settings.
+2. **The paper's sweep** (paper 4.2, Fig. 18): ABC-C under a 2 Hz harmonic base
+   excitation for a range of tau_c, scored against the passive seat:
 
-Every run settles for ``settle_s`` and is measured over the following ``measure_s``
-(``metrics.skip_s`` is the settle time). Each run is scored by
+   a. a passive run (the normaliser of the score) and an ABC run (what compensation buys),
+   b. ABC-C on a coarse grid of tau_c,
+   c. ABC-C on a finer grid around the coarse optimum,
+   d. repeats of the best tau_c with other noise seeds (the score's noise).
+
+   A score that stays within its noise band of the best over a wide range of tau_c is
+   *flat*: the sweep has no choice to offer. That is what abcc's release limit does
+   (it hides a mistimed release, and the timing with it). tau_c is then set from the
+   measured delay, by the rule the law needs (:func:`tau_for_delay`); otherwise the
+   sweep's optimum stands.
+
+Every sweep run settles for ``settle_s`` and is measured over the following
+``measure_s`` (``metrics.skip_s`` is the settle time). Each run is scored by
 
     score = (w_a a / a_passive + w_d d / d_passive) / (w_a + w_d)
 
@@ -25,12 +36,13 @@ plant's delay, while the FW-RMS optimum follows it. ``--weights 1,1`` gives the 
 equal weighting. 30 s of measurement (60 cycles) is what makes the flat FW-RMS minimum
 repeatable; 8 s of settling lets the slow estimator and adaptation transients pass.
 
-Where the trials run is a :class:`TrialRunner`: :class:`SimulatorRunner` runs them on the
-simulated plant through :func:`seatctl.simulation.simulate` in a process pool;
-:class:`DaemonRunner` runs them one after another through
-:func:`seatctl.runtime.loop.run_daemon` in real time (a rig), each ending in the
-daemon's safe stop, with a pause at 0 A between them and SIGINT/SIGTERM ending the sweep
-safely with the finished trials kept.
+Where the trials run is a :class:`TrialRunner`: :class:`SimulatorRunner` runs the sweep
+on the simulated plant through :func:`seatctl.simulation.simulate` in a process pool
+(and the identification trial through the daemon on the virtual clock);
+:class:`DaemonRunner` runs everything one after another through
+:func:`seatctl.runtime.loop.run_daemon` in real time (a rig), each trial ending in the
+daemon's safe stop, with a pause at 0 A between them and SIGINT/SIGTERM ending the
+calibration safely with the finished trials kept.
 
 :func:`set_tau_in_yaml` writes the chosen tau_c into the text of a config file, leaving
 every other line (and its comments) as it was.
@@ -49,10 +61,13 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Protocol, Self
 
+import numpy as np
 import yaml
 
 from seatctl.campaign.executors import LocalExecutor
 from seatctl.config import Config, with_overrides
+from seatctl.delay_fit import DelayFit, fit_actuator_delay
+from seatctl.delay_probe import ProbeOutcome, probe_config, run_probe
 from seatctl.errors import ConfigError, SeatctlError, UsageError
 from seatctl.keys import METRIC_KEYS
 
@@ -225,31 +240,187 @@ def compensated_delay_s(tau_c_s: float, frequency_hz: float) -> float:
     return math.atan(w * tau_c_s) / w
 
 
+#: abcc with its release limit on: tau_c per second of measured actuator delay. The
+#: shipped tau_c (100 ms) was tuned on EM3 for the default 40 ms + 10 ms actuator: the
+#: limit lags every release, and a window twice the delay wins that lag back. Measured
+#: on EM3 (60 s, seeds 2 and 3), 2 x the delay is within 0.4 % of the best multiple
+#: tried (1 to 3 x) on 20, 50 and 70 ms actuators; 3 x fails the 20 ms one by 3 %.
+TAU_PER_DELAY_RELEASE_LIMITED = 2.0
+
+
+def tau_for_delay(
+    delay_s: float, controller: str, release_rate_a_s: float, frequency_hz: float
+) -> float:
+    """The tau_c a law needs for an actuator delay (transport delay + lag).
+
+    - ``abcc-paper``: its integral window is the delay itself (the force commanded over
+      the last tau_c has not landed yet; paper eq. 25).
+    - ``abcc`` without the release limit: the prediction v + tau_c a must advance the
+      test motion by the delay, atan(w tau_c) = w d (the inverse of
+      :func:`compensated_delay_s`).
+    - ``abcc`` with the release limit: :data:`TAU_PER_DELAY_RELEASE_LIMITED` x the delay.
+
+    Parameters
+    ----------
+    delay_s
+        Measured actuator delay [s].
+    controller
+        ``abcc`` or ``abcc-paper``.
+    release_rate_a_s
+        abcc's ``controller.release_rate_a_s`` (0 = no limit).
+    frequency_hz
+        Frequency of the test harmonic [Hz].
+
+    Returns
+    -------
+    float
+        tau_c [s], at most 0.5 s (the config's bound).
+    """
+    if controller == "abcc-paper":
+        tau = delay_s
+    elif release_rate_a_s > 0.0:
+        tau = TAU_PER_DELAY_RELEASE_LIMITED * delay_s
+    else:
+        w = 2.0 * math.pi * frequency_hz
+        tau = math.tan(min(w * delay_s, 1.4)) / w  # 1.4 rad: beyond, no window helps
+    return min(max(tau, 0.0), 0.5)
+
+
+@dataclass(frozen=True, slots=True)
+class Flatness:
+    """How far the sweep's score can tell tau_c values apart.
+
+    Attributes
+    ----------
+    noise
+        Standard deviation of the score between repeats of one tau_c (NaN without
+        repeats) [-].
+    band
+        Scores within this of the best are not told apart: max(3 sqrt(2) noise,
+        resolution) [-].
+    lo_s, hi_s
+        The contiguous range of tau_c around the best whose scores are within the band [s].
+    spread
+        (highest - lowest) / lowest score over that range [-].
+    is_flat
+        The range is at least ``min_width_s`` wide: the sweep cannot place tau_c.
+    """
+
+    noise: float
+    band: float
+    lo_s: float
+    hi_s: float
+    spread: float
+    is_flat: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields."""
+        return {
+            "score_noise": self.noise,
+            "score_band": self.band,
+            "flat_range_s": [self.lo_s, self.hi_s],
+            "score_spread": self.spread,
+            "flat": self.is_flat,
+        }
+
+
+def flatness(
+    trials: Sequence[Trial],
+    best_tau_s: float,
+    repeat_scores: Sequence[float],
+    *,
+    resolution: float = 0.002,
+    min_width_s: float = 0.04,
+) -> Flatness:
+    """Decide whether the score is flat around its best (within noise or resolution).
+
+    Parameters
+    ----------
+    trials
+        The sweep's complete trials (any order).
+    best_tau_s
+        The tau_c with the lowest score.
+    repeat_scores
+        Scores of repeated runs at ``best_tau_s`` (the best's own run included).
+    resolution
+        Smallest score difference that counts, whatever the noise [-]: 0.002 is 0.2 % of
+        the passive seat's FW-RMS, below what a rig's run-to-run repeatability can show.
+    min_width_s
+        A band of tau_c at least this wide counts as flat [s]: the sweep then places
+        tau_c no better than +-min_width_s / 2.
+
+    Returns
+    -------
+    Flatness
+    """
+    finite = [x for x in repeat_scores if math.isfinite(x)]
+    noise = float(np.std(finite, ddof=1)) if len(finite) >= 2 else math.nan
+    # Two scores each with this noise differ by more than 3 sqrt(2) noise 1 time in 300.
+    band = max(resolution, 3.0 * math.sqrt(2.0) * noise if math.isfinite(noise) else 0.0)
+    ordered = sorted(
+        (
+            t
+            for t in trials
+            if t.tau_s is not None and t.outcome.is_complete and math.isfinite(t.score)
+        ),
+        key=lambda t: t.tau_s or 0.0,
+    )
+    taus = [t.tau_s or 0.0 for t in ordered]
+    if best_tau_s not in taus:
+        return Flatness(noise, band, best_tau_s, best_tau_s, 0.0, False)
+    i0 = taus.index(best_tau_s)
+    best = ordered[i0].score
+    lo = hi = i0
+    while lo > 0 and ordered[lo - 1].score <= best + band:
+        lo -= 1
+    while hi < len(ordered) - 1 and ordered[hi + 1].score <= best + band:
+        hi += 1
+    scores = [t.score for t in ordered[lo : hi + 1]]
+    spread = (max(scores) - min(scores)) / min(scores) if min(scores) > 0.0 else math.inf
+    width = taus[hi] - taus[lo]
+    return Flatness(noise, band, taus[lo], taus[hi], spread, width >= min_width_s - 1e-9)
+
+
 @dataclass(frozen=True, slots=True)
 class CalibrationResult:
-    """The outcome of a delay calibration (paper 4.2).
+    """The outcome of a delay calibration.
 
     Attributes
     ----------
     tau_s
-        The chosen tau_c [s] (lowest score among complete ABC-C runs), or None when no
-        ABC-C run completed.
+        The tau_c to use [s]: the sweep's optimum, or, when the score is flat, the one
+        the measured delay calls for (:func:`tau_for_delay`); None when neither is known
+        (no complete ABC-C run, or a flat score and no delay measured).
+    tau_source
+        ``sweep``, ``delay`` or None (how ``tau_s`` was set).
+    sweep_tau_s
+        The lowest-scoring tau_c among the complete ABC-C runs [s] (None if none).
     trials
         The ABC-C runs, sorted by tau_c.
     passive, abc
         The reference runs (``abc`` None when it was not asked for or not reached).
+    repeats
+        Further runs at ``sweep_tau_s`` with other noise seeds (the score's noise).
+    flat
+        Whether the score can place tau_c (None before a complete sweep).
+    delay
+        The fitted actuator (None when not measured or the fit failed).
+    delay_error
+        Why the delay was not measured, if it was asked for.
+    probe
+        How the identification trial ended (None if it did not run).
     score
         How the runs were scored.
     controller, backend
         What ran where.
     settle_s, measure_s
-        Settling time and measurement window of each run [s].
+        Settling time and measurement window of each sweep run [s].
     complete
         Every planned run finished (False after a stop request).
     stopped_by
         The stop reason when not complete.
     at_edge
-        The chosen tau_c is at an end of the searched range: the optimum may lie beyond.
+        The sweep's optimum is at an end of the searched range: it may lie beyond.
     wall_time_s
         Wall-clock time of the whole calibration on this machine [s].
     """
@@ -267,21 +438,64 @@ class CalibrationResult:
     stopped_by: str | None = None
     at_edge: bool = False
     wall_time_s: float = 0.0
+    tau_source: str | None = None
+    sweep_tau_s: float | None = None
+    repeats: tuple[Trial, ...] = ()
+    flat: Flatness | None = None
+    delay: DelayFit | None = None
+    delay_error: str | None = None
+    probe: ProbeOutcome | None = None
 
     @property
     def best(self) -> Trial | None:
-        """The trial at the chosen tau_c."""
+        """The lowest-scoring trial of the sweep (at ``sweep_tau_s``)."""
         for trial in self.trials:
-            if trial.tau_s == self.tau_s and trial.outcome.is_complete:
+            if trial.tau_s == self.sweep_tau_s and trial.outcome.is_complete:
                 return trial
         return None
 
-    def to_dict(self) -> dict[str, Any]:
-        """The result as JSON-ready data: ``tau_s`` at the top, one ``table`` row per run."""
+    @property
+    def delay_s(self) -> float | None:
+        """The measured actuator delay (transport + lag) [s], or None."""
+        return None if self.delay is None else self.delay.delay_s
 
+    def to_dict(self) -> dict[str, Any]:
+        """The result as JSON-ready data: ``tau_s`` and ``delay_s`` at the top, one
+        ``table`` row per sweep run."""
+        probe: dict[str, Any] | None = None
+        if self.probe is not None:
+            p = self.probe
+            probe = {
+                "stopped_by": p.stopped_by,
+                "final_current_a": p.final_current_a,
+                "amplifier_enabled_at_exit": p.amplifier_enabled_at_exit,
+                "started_t": p.started_t,
+                "ended_t": p.ended_t,
+                "ticks": p.record.ticks,
+                "watchdog_trips": dict(p.watchdog_trips),
+            }
+        flat = (
+            self.flat.to_dict()
+            if self.flat is not None
+            else {
+                "score_noise": None,
+                "score_band": None,
+                "flat_range_s": None,
+                "score_spread": None,
+                "flat": None,
+            }
+        )
         return {
             "tau_s": self.tau_s,
             "tau_ms": None if self.tau_s is None else round(self.tau_s * 1e3, 6),
+            "delay_s": self.delay_s,
+            "delay_ms": None if self.delay_s is None else round(self.delay_s * 1e3, 6),
+            "tau_source": self.tau_source,
+            "sweep_tau_s": self.sweep_tau_s,
+            **flat,
+            "delay": None if self.delay is None else self.delay.to_dict(),
+            "delay_error": self.delay_error,
+            "probe": probe,
             "controller": self.controller,
             "backend": self.backend,
             "complete": self.complete,
@@ -298,6 +512,7 @@ class CalibrationResult:
             "passive": None if self.passive is None else self.passive.row(),
             "abc": None if self.abc is None else self.abc.row(),
             "table": [t.row() for t in self.trials],
+            "repeats": [t.row() for t in self.repeats],
             "wall_time_s": self.wall_time_s,
         }
 
@@ -399,6 +614,13 @@ class TrialRunner(Protocol):
 
         Stops early (leaving out the unfinished ones) when asked to stop; then
         :attr:`stopped_by` says why.
+        """
+        ...  # pragma: no cover - protocol
+
+    def probe(self, spec: TrialSpec, settle_s: float, measure_s: float) -> ProbeOutcome | None:
+        """Run the delay-identification trial (:mod:`seatctl.delay_probe`) of ``spec``.
+
+        Returns None when stopped before it started; then :attr:`stopped_by` says why.
         """
         ...  # pragma: no cover - protocol
 
@@ -508,6 +730,25 @@ class SimulatorRunner:
         except KeyboardInterrupt:
             self.stopped_by = "SIGINT"
         return done
+
+    def probe(self, spec: TrialSpec, settle_s: float, measure_s: float) -> ProbeOutcome | None:
+        """The identification trial through the daemon on the sim backend, virtual clock.
+
+        The compiled whole-run simulator has no way to play a pattern; the daemon steps
+        the same plant tick by tick (a test shows both give the same runs), as fast as
+        it can.
+        """
+        if self.stopped_by is not None:
+            return None
+        config = with_overrides(spec.config, {"runtime.clock": "virtual"})
+        try:
+            outcome = run_probe(config, settle_s, measure_s, seed=config.excitation.seed)
+        except KeyboardInterrupt:
+            self.stopped_by = "SIGINT"
+            return None
+        if not outcome.is_complete:
+            self.stopped_by = outcome.stopped_by
+        return outcome
 
 
 class DaemonRunner:
@@ -621,6 +862,33 @@ class DaemonRunner:
             self.stopped_by = self.stop.reason
         return done
 
+    def probe(self, spec: TrialSpec, settle_s: float, measure_s: float) -> ProbeOutcome | None:
+        """The identification trial in real time, then the same safety check as a trial."""
+        if self._trials_run and self.pause_s > 0.0:
+            self._pause()
+        if self.stop:
+            self.stopped_by = self.stop.reason
+            return None
+        self._trials_run += 1
+        outcome = run_probe(
+            spec.config,
+            settle_s,
+            measure_s,
+            seed=spec.config.excitation.seed,
+            stop=self.stop,
+            tick_hook=self.tick_hook,
+        )
+        if outcome.final_current_a != 0.0 or outcome.amplifier_enabled_at_exit:
+            self.stop.set("unsafe stop")
+            self.stopped_by = self.stop.reason
+            raise SeatctlError(
+                f"the identification trial ended with {outcome.final_current_a} A, "
+                f"amplifier enabled={outcome.amplifier_enabled_at_exit}; calibration aborted"
+            )
+        if self.stop:
+            self.stopped_by = self.stop.reason
+        return outcome
+
 
 # -- the calibration -----------------------------------------------------------------
 
@@ -638,8 +906,14 @@ def calibrate_delay(
     refine_step_s: float = 0.002,
     include_abc: bool = True,
     on_trial: Callable[[Trial], None] | None = None,
+    probe_s: float = 10.0,
+    probe_settle_s: float = 2.0,
+    repeats: int = 3,
+    resolution: float = 0.002,
+    flat_width_s: float = 0.04,
+    on_probe: Callable[[ProbeOutcome | None], None] | None = None,
 ) -> CalibrationResult:
-    """Sweep tau_c of ABC-C and choose the one with the lowest score (paper 4.2, Fig. 18).
+    """Measure the actuator's delay and sweep ABC-C's tau_c (paper 4.2, Fig. 18).
 
     Parameters
     ----------
@@ -652,7 +926,7 @@ def calibrate_delay(
     controller
         ``abcc`` or ``abcc-paper``.
     settle_s, measure_s
-        Each run settles, then is measured over the next ``measure_s`` [s].
+        Each sweep run settles, then is measured over the next ``measure_s`` [s].
     excitation
         Excitation of each run (``harmonic``: the paper's 2 Hz test); None keeps the
         config's.
@@ -665,11 +939,22 @@ def calibrate_delay(
         Also run ABC (no compensation) as a reference.
     on_trial
         Called with each trial as it is scored (progress bars).
+    probe_s
+        Length of the identification trial's current pattern [s]; 0 measures no delay.
+    probe_settle_s
+        0 A before the pattern starts, left out of the fit [s].
+    repeats
+        Further runs at the best tau_c with other noise seeds, for the score's noise.
+    resolution, flat_width_s
+        See :func:`flatness`.
+    on_probe
+        Called when the identification trial has ended (progress bars).
 
     Returns
     -------
     CalibrationResult
-        The chosen tau_c and every trial, sorted by tau_c; partial after a stop.
+        The delay, the tau_c to use and every trial, sorted by tau_c; partial after a
+        stop.
 
     Raises
     ------
@@ -685,20 +970,34 @@ def calibrate_delay(
         raise UsageError(f"--settle must be >= 0, got {settle_s}")
     if not (math.isfinite(measure_s) and measure_s > 0.0):
         raise UsageError(f"--measure must be positive, got {measure_s}")
+    if not (math.isfinite(probe_s) and probe_s >= 0.0):
+        raise UsageError(f"--probe must be >= 0, got {probe_s}")
+    if 0.0 < probe_s < 2.0:
+        raise UsageError(f"--probe {probe_s}: at least 2 s of pattern are needed for a fit")
+    if not (math.isfinite(probe_settle_s) and probe_settle_s >= 0.0):
+        raise UsageError(f"the probe's settle time must be >= 0, got {probe_settle_s}")
+    if repeats < 0:
+        raise UsageError(f"--repeats must be >= 0, got {repeats}")
+    if not (math.isfinite(resolution) and resolution >= 0.0):
+        raise UsageError(f"--flat-tol must be >= 0, got {resolution}")
     coarse = sorted(set(grid))
     if not coarse:
         raise UsageError("the tau grid is empty")
     score = score if score is not None else Score()
     period_s = config.runtime.period_s
 
-    def spec(label: str, name: str, tau: float | None) -> TrialSpec:
-        return TrialSpec(
-            label, tau, trial_config(config, name, tau, settle_s, measure_s, excitation)
-        )
+    def spec(label: str, name: str, tau: float | None, seed_offset: int = 0) -> TrialSpec:
+        cfg = trial_config(config, name, tau, settle_s, measure_s, excitation)
+        if seed_offset:
+            # Another draw of the sensor noise (and of a random excitation); on a rig the
+            # repeat differs by itself.
+            cfg = with_overrides(cfg, {"excitation.seed": config.excitation.seed + seed_offset})
+        return TrialSpec(label, tau, cfg)
 
     passive_trial: Trial | None = None
     abc_trial: Trial | None = None
     sweep: dict[float, Trial] = {}
+    repeat_trials: list[Trial] = []
     unscored: list[tuple[TrialSpec, TrialOutcome]] = []
 
     def make_trial(
@@ -716,6 +1015,8 @@ def calibrate_delay(
         nonlocal abc_trial
         if trial.label == "abc":
             abc_trial = trial
+        elif trial.label == "repeat":
+            repeat_trials.append(trial)
         elif trial.tau_s is not None:
             sweep[trial.tau_s] = trial
         if on_trial is not None:
@@ -742,21 +1043,39 @@ def calibrate_delay(
 
         return on_done
 
-    # References first: every score needs the passive run, and on a rig the engineer sees
+    # The delay first: it is the measurement that does not depend on the law, and on a
+    # rig the engineer sees at once whether the excitation and the amplifier work.
+    probe: ProbeOutcome | None = None
+    delay: DelayFit | None = None
+    delay_error: str | None = None
+    if probe_s > 0.0:
+        probe_spec = TrialSpec(
+            "probe", None, probe_config(config, probe_settle_s, probe_s, excitation)
+        )
+        probe = runner.probe(probe_spec, probe_settle_s, probe_s)
+        if on_probe is not None:
+            on_probe(probe)
+        if probe is None or not probe.is_complete:
+            delay_error = "the identification trial was stopped"
+        else:
+            delay, delay_error = _fit_probe(config, probe, probe_settle_s)
+
+    # References next: every score needs the passive run, and on a rig the engineer sees
     # at once whether the excitation is on.
-    first = [spec("passive", "passive", None)]
-    if include_abc:
-        first.append(spec("abc", "abc", None))
-    first += [spec("coarse", controller, tau) for tau in coarse]
-    runner.run(first, collector(first))
-    if passive_trial is None:
-        if runner.stopped_by is None:
-            raise SeatctlError(
-                "the passive reference run gave no metrics; check the "
-                "excitation and --settle/--measure"
-            )
-        for s2, o2 in unscored:  # keep what was measured, unscored
-            store(make_trial(s2, o2, None))
+    if runner.stopped_by is None:
+        first = [spec("passive", "passive", None)]
+        if include_abc:
+            first.append(spec("abc", "abc", None))
+        first += [spec("coarse", controller, tau) for tau in coarse]
+        runner.run(first, collector(first))
+        if passive_trial is None:
+            if runner.stopped_by is None:
+                raise SeatctlError(
+                    "the passive reference run gave no metrics; check the "
+                    "excitation and --settle/--measure"
+                )
+            for s2, o2 in unscored:  # keep what was measured, unscored
+                store(make_trial(s2, o2, None))
 
     if runner.stopped_by is None and refine_step_s > 0.0 and len(coarse) > 1:
         best_coarse = _choose(sweep)
@@ -774,10 +1093,39 @@ def calibrate_delay(
                 runner.run(second, collector(second))
 
     chosen = _choose(sweep)
+    if runner.stopped_by is None and repeats > 0 and chosen is not None:
+        third = [spec("repeat", controller, chosen, k + 1) for k in range(repeats)]
+        runner.run(third, collector(third))
+
     trials = tuple(sorted(sweep.values(), key=lambda t: t.tau_s or 0.0))
     at_edge = chosen is not None and len(coarse) > 1 and chosen in (coarse[0], coarse[-1])
+    flat: Flatness | None = None
+    tau_s: float | None = chosen
+    tau_source: str | None = None if chosen is None else "sweep"
+    if chosen is not None:
+        own = [sweep[chosen].score]
+        own += [t.score for t in repeat_trials if t.outcome.is_complete]
+        flat = flatness(trials, chosen, own, resolution=resolution, min_width_s=flat_width_s)
+        if flat.is_flat:
+            # No choice to offer: the law gets the tau_c the measured delay calls for.
+            if delay is not None:
+                tau_s = _tau_of(
+                    _ticks(
+                        tau_for_delay(
+                            delay.delay_s,
+                            controller,
+                            config.controller.release_rate_a_s,
+                            config.excitation.frequency_hz,
+                        ),
+                        period_s,
+                    ),
+                    period_s,
+                )
+                tau_source = "delay"
+            else:
+                tau_s, tau_source = None, None
     return CalibrationResult(
-        tau_s=chosen,
+        tau_s=tau_s,
         trials=trials,
         passive=passive_trial,
         abc=abc_trial,
@@ -790,7 +1138,40 @@ def calibrate_delay(
         stopped_by=runner.stopped_by,
         at_edge=at_edge,
         wall_time_s=time.monotonic() - t_start,
+        tau_source=tau_source,
+        sweep_tau_s=chosen,
+        repeats=tuple(repeat_trials),
+        flat=flat,
+        delay=delay,
+        delay_error=delay_error,
+        probe=probe,
     )
+
+
+def _fit_probe(
+    config: Config, probe: ProbeOutcome, settle_s: float
+) -> tuple[DelayFit | None, str | None]:
+    from seatctl.model.plant import plant_params
+
+    # The damper's shape and the lever ratio are the config's model of the seat (on a rig
+    # from `seatctl identify`); mass and force gains are fitted.
+    model = plant_params(config.plant, config.runtime.period_s)
+    rec = probe.record
+    try:
+        fit = fit_actuator_delay(
+            rec.acc_seat,
+            rec.acc_base,
+            rec.rel_disp,
+            rec.command_a,
+            rec.period_s,
+            r_d=model.r_d,
+            alpha3_s_m=model.damper.alpha3,
+            k_1_s=model.damper.k,
+            skip_s=settle_s,
+        )
+    except SeatctlError as exc:
+        return None, str(exc)
+    return fit, None
 
 
 def _choose(sweep: Mapping[float, Trial]) -> float | None:

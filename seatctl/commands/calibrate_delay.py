@@ -1,15 +1,20 @@
-"""``seatctl calibrate-delay``: sweep ABC-C's tau_c and keep the best (paper 4.2).
+"""``seatctl calibrate-delay``: measure the actuator's delay, sweep ABC-C's tau_c (paper 4.2).
 
-With abcc's release limit off (``controller.release_rate_a_s=0``) the choice measures the
-loop's delay and is reported as one; with the limit on (the default) tau_c also covers
-the lag the limit adds to every release, and no loop delay is reported.
+First an identification trial: under the excitation the daemon plays a random 0 A /
+I_max current pattern with its watchdog active, and the transport delay and coil lag are
+fitted to the seat's acceleration (``delay_s`` in the JSON: transport + lag). Then the
+paper's sweep of tau_c (Fig. 18), with repeats of the best for the score's noise. A
+score flat within noise (or the ``--flat-tol`` resolution) over a wide range of tau_c is
+reported as flat, and tau_c is then set from the measured delay; otherwise the sweep's
+optimum is the choice.
 
-Prints the table of runs (passive and ABC references, then ABC-C per tau_c), the chosen
-tau_c, and optionally writes it into a copy of the config, a JSON object and a plot of
-acceleration and relative displacement against tau_c (the shape of the paper's Fig. 18).
-On the simulator the runs go in parallel; on a rig they run in real time through the
-daemon, one after another with the amplifier off in between, and Ctrl-C ends the sweep
-safely with the finished runs kept.
+Prints the delay, the table of runs (passive and ABC references, then ABC-C per tau_c,
+then the repeats), the tau_c to use and why, and optionally writes it into a copy of the
+config, a JSON object and a plot of acceleration and relative displacement against tau_c
+(the shape of the paper's Fig. 18). On the simulator the sweep runs in parallel; on a rig
+everything runs in real time through the daemon, one trial after another with the
+amplifier off in between, and Ctrl-C ends the calibration safely with the finished runs
+kept.
 """
 
 from __future__ import annotations
@@ -35,13 +40,17 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "calibrate-delay",
-        help="pick ABC-C's tau_c by sweeping it (paper 4.2); the loop delay with the limit off",
-        description="Run ABC-C with a range of compensator windows tau_c under a 2 Hz "
-        "harmonic excitation, score each run by its seat acceleration and relative "
-        "displacement relative to the passive seat, refine around the best and report the "
-        "tau_c that scores lowest (paper 4.2, Fig. 18). On the simulator the runs go in "
-        "parallel; on a rig backend they run in real time through the daemon with the "
-        "watchdog active, 0 A and the amplifier disabled between runs.",
+        help="measure the actuator's delay and pick ABC-C's tau_c (paper 4.2)",
+        description="Measure the actuator's delay (transport + coil lag) by playing a "
+        "random 0 A / I_max current pattern under a 2 Hz harmonic excitation and fitting "
+        "the seat's acceleration; then run ABC-C with a range of compensator windows tau_c, "
+        "score each run by its seat acceleration and relative displacement relative to the "
+        "passive seat, refine around the best and repeat it for the score's noise (paper "
+        "4.2, Fig. 18). A score flat within noise is reported as flat and tau_c is set from "
+        "the measured delay; otherwise the lowest score's tau_c is the choice. On the "
+        "simulator the sweep runs in parallel; on a rig backend every trial runs in real "
+        "time through the daemon with the watchdog active, 0 A and the amplifier disabled "
+        "between trials.",
     )
     add_config_options(p)
     p.add_argument(
@@ -120,6 +129,38 @@ def register(sub: Any) -> None:
         "--no-abc", action="store_true", help="skip the ABC (uncompensated) reference run"
     )
     p.add_argument(
+        "--probe",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="length of the delay-identification trial's current pattern [s] "
+        "(default 10, after 2 s at 0 A; 0 = do not measure the delay)",
+    )
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        metavar="N",
+        help="further runs at the best tau_c with other noise seeds, for the score's "
+        "noise (default 3)",
+    )
+    p.add_argument(
+        "--flat-tol",
+        type=float,
+        default=0.002,
+        metavar="X",
+        help="score differences below this are not told apart, whatever the noise "
+        "(default 0.002: 0.2 %% of the passive seat's score)",
+    )
+    p.add_argument(
+        "--flat-width",
+        type=float,
+        default=0.04,
+        metavar="S",
+        help="a range of tau_c at least this wide within the noise band of the best "
+        "counts as a flat score [s] (default 0.04)",
+    )
+    p.add_argument(
         "--pause",
         type=float,
         default=2.0,
@@ -141,14 +182,14 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--write-config",
         metavar="FILE",
-        help="write the config with the chosen tau_c into FILE (comments kept)",
+        help="write the config with the tau_c to use into FILE (comments kept)",
     )
     p.add_argument("--plot", metavar="DIR", help="write the tau_c plot (PNG) into DIR")
     p.add_argument(
         "--log-level",
         default="warning",
         choices=("debug", "info", "warning", "error"),
-        help="daemon log level on a rig (default warning)",
+        help="daemon log level (default warning)",
     )
     p.set_defaults(handler=run)
 
@@ -204,10 +245,10 @@ def run(args: argparse.Namespace) -> int:
         )
 
     on_rig = args.sequential or config.backend.name != "sim"
-    if on_rig:
-        from seatctl.runtime.log import configure_logging
+    from seatctl.runtime.log import configure_logging
 
-        configure_logging(args.log_level)
+    # The identification trial runs through the daemon on the simulator too.
+    configure_logging(args.log_level)
     runner: SimulatorRunner | DaemonRunner = (
         DaemonRunner(args.pause) if on_rig else SimulatorRunner(args.workers)
     )
@@ -215,9 +256,15 @@ def run(args: argparse.Namespace) -> int:
     expected_fine = 0
     if args.refine_step > 0 and len(grid) > 1:
         expected_fine = max(0, 2 * round(args.tau_step / max(args.refine_step, period_s)) - 2)
-    bar = Progress(refs + len(grid) + expected_fine, "calibrate-delay")
+    if args.repeats < 0:
+        raise UsageError(f"--repeats must be >= 0, got {args.repeats}")
+    probes = 1 if args.probe > 0 else 0
+    bar = Progress(probes + refs + len(grid) + expected_fine + args.repeats, "calibrate-delay")
 
     def on_trial(trial: Trial) -> None:
+        bar.update()
+
+    def on_probe(outcome: object) -> None:
         bar.update()
 
     with runner, bar:
@@ -233,6 +280,11 @@ def run(args: argparse.Namespace) -> int:
             refine_step_s=args.refine_step,
             include_abc=not args.no_abc,
             on_trial=on_trial,
+            probe_s=args.probe,
+            repeats=args.repeats,
+            resolution=args.flat_tol,
+            flat_width_s=args.flat_width,
+            on_probe=on_probe,
         )
 
     payload = result.to_dict()
@@ -241,10 +293,13 @@ def run(args: argparse.Namespace) -> int:
         "amplitude_m": config.excitation.amplitude_m,
         "frequency_hz": config.excitation.frequency_hz,
     }
-    payload["plant_delay_s"] = config.plant.delay_s if config.backend.name == "sim" else None
+    on_sim = config.backend.name == "sim"
+    # What the simulated plant really has, beside what was measured (None on a rig).
+    payload["plant_delay_s"] = config.plant.delay_s if on_sim else None
+    payload["plant_lag_s"] = config.plant.current_lag_s if on_sim else None
     payload["loop_delay_s"] = (
-        compensated_delay_s(result.tau_s, config.excitation.frequency_hz)
-        if result.tau_s is not None
+        compensated_delay_s(result.sweep_tau_s, config.excitation.frequency_hz)
+        if result.sweep_tau_s is not None
         and result.controller == "abcc"
         and config.controller.release_rate_a_s == 0.0
         else None
@@ -254,8 +309,10 @@ def run(args: argparse.Namespace) -> int:
     if target is not None:
         if result.complete and result.tau_s is not None:
             written = str(write_config(args.config, target, result.tau_s))
+        elif not result.complete:
+            note = "calibration incomplete: config not written"
         else:
-            note = "sweep incomplete: config not written"
+            note = "no tau_c to write (flat score and no measured delay): config not written"
     payload["config_written"] = written
     plots: list[str] = []
     if plot_dir is not None and result.trials:
@@ -309,8 +366,83 @@ def _fmt(value: Any, scale: float = 1.0, digits: int = 4) -> str:
     return f"{value * scale:.{digits}g}"
 
 
+def _print_delay(payload: dict[str, Any]) -> None:
+    fit = payload.get("delay")
+    probe = payload.get("probe")
+    if fit is None:
+        if payload.get("delay_error"):
+            print(f"actuator delay: not measured ({payload['delay_error']})")
+        return
+    halves = "/".join(f"{d * 1e3:.1f}" for d in fit["half_delays_s"])
+    print(
+        f"actuator delay = {fit['delay_s'] * 1e3:.1f} ms: transport "
+        f"{fit['transport_delay_s'] * 1e3:.0f} ms + lag {fit['lag_s'] * 1e3:.1f} ms "
+        f"(halves of the record {halves} ms; current explains {100 * fit['r2']:.0f} % "
+        f"of the acceleration; {fit['samples']} samples)"
+    )
+    if payload.get("plant_delay_s") is not None:
+        print(
+            f"  simulated plant: {payload['plant_delay_s'] * 1e3:g} ms + "
+            f"{payload['plant_lag_s'] * 1e3:g} ms"
+        )
+    if probe is not None and (
+        probe["final_current_a"] != 0.0 or probe["amplifier_enabled_at_exit"]
+    ):
+        print("  WARNING: the identification trial did not end at 0 A with the amplifier off")
+
+
+def _print_choice(payload: dict[str, Any]) -> None:
+    best = payload["best"]
+    flat = payload.get("flat")
+    if best is not None:
+        text = f"sweep: lowest score at tau_c = {best['tau_s'] * 1e3:.1f} ms ({best['score']:.4f}"
+        if payload["abc"] is not None:
+            text += f"; ABC {payload['abc']['score']:.4f}"
+        noise = payload.get("score_noise")
+        if noise is not None and math.isfinite(noise):
+            text += f"; noise +-{noise:.4f} over {1 + len(payload['repeats'])} runs"
+        print(text + ")")
+    if flat:
+        lo, hi = payload["flat_range_s"]
+        print(
+            f"  score flat within {payload['score_spread'] * 100:.2f} % from {lo * 1e3:.0f} "
+            f"to {hi * 1e3:.0f} ms (band {payload['score_band']:.4f}): the sweep does not "
+            "place tau_c"
+        )
+    elif flat is False and payload.get("loop_delay_s") is not None:
+        f_hz = payload["excitation"]["frequency_hz"]
+        print(
+            f"  = a loop delay of {payload['loop_delay_s'] * 1e3:.1f} ms at {f_hz:g} Hz "
+            "(abcc's prediction v + tau_c a advances that motion by atan(w tau_c))"
+        )
+    if payload["tau_s"] is None:
+        if best is None:
+            print("no tau_c chosen (no complete ABC-C run)")
+        else:
+            print("no tau_c chosen (flat score and no measured delay; run with --probe)")
+        return
+    if payload["tau_source"] == "delay":
+        print(
+            f"tau_c = {payload['tau_s'] * 1e3:.1f} ms, from the measured delay "
+            f"({payload['delay_s'] * 1e3:.1f} ms; what {payload['controller']} needs "
+            "with these settings)"
+        )
+        return
+    print(f"tau_c = {payload['tau_s'] * 1e3:.1f} ms, the sweep's optimum")
+    if payload["at_edge"] and payload["tau_s"] == 0.0:
+        print(
+            "note: tau_c = 0 scores best: on this loop the compensator does not improve "
+            "on ABC at any tau_c tried"
+        )
+    elif payload["at_edge"]:
+        print(
+            "note: the best tau_c is at an end of the range; the optimum may lie beyond "
+            "(widen --tau-min/--tau-max)"
+        )
+
+
 def print_report(payload: dict[str, Any]) -> None:
-    """The table and the choice, for a terminal."""
+    """The delay, the table and the choice, for a terminal."""
     exc = payload["excitation"]
     sd = payload["score_definition"]
     print(
@@ -318,6 +450,7 @@ def print_report(payload: dict[str, Any]) -> None:
         f"{exc['name']} {exc['amplitude_m'] * 1e3:g} mm {exc['frequency_hz']:g} Hz, "
         f"settle {payload['settle_s']:g} s + measure {payload['measure_s']:g} s per run"
     )
+    _print_delay(payload)
     print(
         f"score = ({sd['weights'][0]:g} {sd['acc_metric']}/passive + {sd['weights'][1]:g} "
         f"{sd['disp_metric']}/passive) / {sd['weights'][0] + sd['weights'][1]:g}  "
@@ -340,38 +473,17 @@ def print_report(payload: dict[str, Any]) -> None:
     for name in ("passive", "abc"):
         if payload[name] is not None:
             line(name, payload[name])
+    lo_hi = payload.get("flat_range_s") if payload.get("flat") else None
     for row in payload["table"]:
-        chosen = row["tau_s"] == payload["tau_s"]
-        line(row["stage"], row, "*" if chosen else " ")
-    if payload["tau_s"] is None:
-        print("no tau_c chosen (no complete ABC-C run)")
-    else:
-        best = payload["best"]
-        text = f"chosen tau_c = {payload['tau_s'] * 1e3:.1f} ms (score {best['score']:.4f}"
-        if payload["abc"] is not None:
-            text += f"; ABC {payload['abc']['score']:.4f}"
-        print(text + ")")
-        if payload.get("loop_delay_s") is not None:
-            f_hz = payload["excitation"]["frequency_hz"]
-            print(
-                f"  = a loop delay of {payload['loop_delay_s'] * 1e3:.1f} ms at {f_hz:g} Hz "
-                "(abcc's prediction v + tau_c a advances that motion by atan(w tau_c))"
-            )
-        elif payload.get("controller") == "abcc":
-            print(
-                "  (abcc's release limit lags every release, so tau_c also covers that lag; "
-                "the loop delay alone: --set controller.release_rate_a_s=0)"
-            )
-        if payload["at_edge"] and payload["tau_s"] == 0.0:
-            print(
-                "note: tau_c = 0 scores best: on this loop the compensator does not improve "
-                "on ABC at any tau_c tried"
-            )
-        elif payload["at_edge"]:
-            print(
-                "note: the best tau_c is at an end of the range; the optimum may lie beyond "
-                "(widen --tau-min/--tau-max)"
-            )
+        mark = "*" if row["tau_s"] == payload["sweep_tau_s"] else " "
+        if mark == " " and lo_hi is not None and lo_hi[0] <= row["tau_s"] <= lo_hi[1]:
+            mark = "~"  # within the flat band
+        line(row["stage"], row, mark)
+    for row in payload["repeats"]:
+        line(row["stage"], row)
+    if lo_hi is not None:
+        print("  (* lowest score, ~ within its noise band)")
+    _print_choice(payload)
     if not payload["complete"]:
         print(
             f"stopped by {payload['stopped_by']}: partial table, {len(payload['table'])} ABC-C runs"
@@ -421,11 +533,15 @@ def write_plot(result: Any, plot_dir: Path) -> Path:
     if result.abc is not None:
         axes[2].axhline(result.abc.score, color="k", ls="--", lw=0.9, label="abc")
     axes[2].axhline(1.0, color="k", ls=":", lw=0.9, label="passive")
+    if result.flat is not None and result.flat.is_flat:
+        for ax in axes:
+            ax.axvspan(result.flat.lo_s * 1e3, result.flat.hi_s * 1e3, color="0.85", lw=0)
     if result.tau_s is not None:
         for ax in axes:
             ax.axvline(result.tau_s * 1e3, color="C3", lw=1.0)
+        how = "from the delay" if result.tau_source == "delay" else "chosen"
         axes[2].annotate(
-            f"chosen {result.tau_s * 1e3:.0f} ms",
+            f"{how} {result.tau_s * 1e3:.0f} ms",
             (result.tau_s * 1e3, axes[2].get_ylim()[1]),
             color="C3",
             fontsize=8,
