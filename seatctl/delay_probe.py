@@ -288,6 +288,7 @@ def run_probe(
     seed: int = 1,
     stop: Any = None,
     tick_hook: Callable[[int], None] | None = None,
+    backend: Backend | None = None,
 ) -> ProbeOutcome:
     """Run the identification trial through :func:`seatctl.runtime.loop.run_daemon`.
 
@@ -303,6 +304,9 @@ def run_probe(
         The runner's :class:`~seatctl.runtime.loop.StopFlag` (None: a fresh one).
     tick_hook
         Passed to run_daemon.
+    backend
+        The backend to wrap (default: the configured one, through the registry; tests
+        pass their own to inject faults).
 
     Returns
     -------
@@ -316,19 +320,19 @@ def run_probe(
     period_s = config.runtime.period_s
     n_ticks = round((settle_s + measure_s) / period_s)
     pattern = probe_pattern(n_ticks, period_s, config.watchdog.i_max_a, seed, lead_s=settle_s)
-    backend = ProbeBackend(open_backend(config), pattern, period_s)
+    gated = ProbeBackend(backend if backend is not None else open_backend(config), pattern, period_s)
     started = time.monotonic()
     result = run_daemon(
         config,
         duration_s=n_ticks * period_s,
-        backend=backend,
+        backend=gated,
         stop=stop,
         tick_hook=tick_hook,
         handle_signals=False,
     )
     ended = time.monotonic()
     return ProbeOutcome(
-        record=backend.record.trimmed(),
+        record=gated.record.trimmed(),
         stopped_by=result.stopped_by,
         final_current_a=result.final_current_a,
         amplifier_enabled_at_exit=result.amplifier_enabled_at_exit,
