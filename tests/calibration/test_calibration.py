@@ -1,4 +1,5 @@
-"""Delay calibration (paper 4.2, Fig. 18): grid, score, search, runners, config write-back."""
+"""Delay calibration (paper 4.2, Fig. 18): grid, score, search, flatness, the measured delay,
+runners, config write-back."""
 
 from __future__ import annotations
 
@@ -10,22 +11,28 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from caldelay_synth import record
 
 from seatctl.calibration import (
+    TAU_PER_DELAY_RELEASE_LIMITED,
     CalibrationResult,
     DaemonRunner,
     Score,
     SimulatorRunner,
+    Trial,
     TrialOutcome,
     TrialSpec,
     calibrate_delay,
     compensated_delay_s,
+    flatness,
     format_tau,
     refine_grid,
     set_tau_in_yaml,
+    tau_for_delay,
     tau_grid,
 )
 from seatctl.config import Config, default_config_path, load_config, with_overrides
+from seatctl.delay_probe import ProbeOutcome, ProbeRecord
 from seatctl.errors import ConfigError, UsageError
 
 #: Short runs for the tests that check bookkeeping rather than the optimum.
@@ -115,11 +122,38 @@ class SurfaceRunner:
     known in closed form; ``stop_after`` simulates a stop request after N runs.
     """
 
-    def __init__(self, best_s: float, stop_after: int | None = None) -> None:
+    def __init__(
+        self,
+        best_s: float,
+        stop_after: int | None = None,
+        *,
+        curvature: float = 1e-4,
+        delay_s: float = 0.05,
+    ) -> None:
         self.best_s = best_s
         self.stop_after = stop_after
+        self.curvature = curvature  # score per ms^2 away from the optimum (x 1/0.5 passive)
+        self.delay_s = delay_s  # what the probe's far end delays the current by
         self.stopped_by: str | None = None
         self.ran: list[TrialSpec] = []
+        self.probed = 0
+
+    def probe(self, spec: TrialSpec, settle_s: float, measure_s: float) -> ProbeOutcome | None:
+        # A closed-form record of an actuator with a known delay (10 ms of it a lag).
+        self.probed += 1
+        rec = record(self.delay_s - 0.010, 0.010, seconds=settle_s + measure_s)
+        n = len(rec["acc_seat"])
+        data = ProbeRecord(
+            rec["acc_seat"],
+            rec["acc_base"],
+            rec["rel_disp"],
+            np.full(n, np.nan),
+            rec["command_a"],
+            np.full(n, 2.0),
+            0.001,
+            n,
+        )
+        return ProbeOutcome(data, "duration", 0.0, False, 0.0, 0.0)
 
     def run(
         self, specs: Sequence[TrialSpec], on_done: Callable[[int, TrialOutcome], None]
@@ -137,7 +171,7 @@ class SurfaceRunner:
                 acc, disp = 0.8, 0.002
             else:
                 err = (spec.config.controller.tau_c_s - self.best_s) * 1e3  # ms
-                acc, disp = 0.5 + 1e-4 * err**2, 0.001 + 1e-6 * err**2
+                acc, disp = 0.5 + self.curvature * err**2, 0.001 + 1e-6 * err**2
             metrics = {
                 "fw_rms": acc,
                 "acc_peak": 2 * acc,
@@ -157,10 +191,17 @@ def test_search_finds_the_optimum_to_the_tick_after_refinement(best_s: float) ->
         load_config(), tau_grid(0.0, 0.1, 0.01, 0.001), runner=runner, refine_step_s=0.001
     )
     assert result.tau_s == pytest.approx(best_s)
+    assert result.tau_source == "sweep" and result.sweep_tau_s == result.tau_s
     assert result.complete
     assert not result.at_edge
-    # Two references, 11 coarse, then the 1 ms grid within 10 ms either side (minus repeats).
-    assert len(runner.ran) == 2 + 11 + 18
+    assert result.flat is not None and not result.flat.is_flat
+    # Two references, 11 coarse, the 1 ms grid within 10 ms either side (minus repeats),
+    # then three repeats of the best.
+    assert len(runner.ran) == 2 + 11 + 18 + 3
+    assert [t.tau_s for t in result.repeats] == [result.sweep_tau_s] * 3
+    # The delay is measured whatever the sweep finds.
+    assert runner.probed == 1
+    assert result.delay_s == pytest.approx(0.05, abs=0.001)
     taus = [t.tau_s or 0.0 for t in result.trials]
     assert taus == sorted(taus)
     assert result.passive is not None and result.passive.score == pytest.approx(1.0)
@@ -187,11 +228,81 @@ def test_stopped_search_keeps_the_finished_runs_and_chooses_among_them() -> None
     assert [t.tau_s for t in result.trials] == [0.0, 0.01, 0.02, 0.03]
     assert result.tau_s == pytest.approx(0.03)
     assert all(t.label == "coarse" for t in result.trials)  # no refinement after a stop
+    assert not result.repeats  # nor repeats
+    assert result.delay_s is not None  # measured before the stop: kept
 
 
 def test_only_compensated_controllers_can_be_calibrated() -> None:
     with pytest.raises(ConfigError, match=r"controller\.name"):
         calibrate_delay(load_config(), [0.0], runner=SurfaceRunner(0.0), controller="abc")
+
+
+def test_a_flat_score_is_reported_flat_and_tau_comes_from_the_measured_delay() -> None:
+    # The score moves by 0.04 % over the whole range: no sweep can place tau_c there.
+    runner = SurfaceRunner(0.083, curvature=1e-8, delay_s=0.060)
+    result = calibrate_delay(load_config(), tau_grid(0.0, 0.15, 0.01, 0.001), runner=runner)
+    assert result.flat is not None and result.flat.is_flat
+    assert result.flat.lo_s == 0.0 and result.flat.hi_s == pytest.approx(0.15)
+    assert result.flat.spread < 0.002
+    assert result.delay_s == pytest.approx(0.060, abs=0.001)
+    # abcc with its release limit (the default config) needs twice the delay.
+    assert result.tau_source == "delay"
+    assert result.tau_s == pytest.approx(TAU_PER_DELAY_RELEASE_LIMITED * 0.060, abs=0.0015)
+    assert result.sweep_tau_s is not None and result.tau_s != result.sweep_tau_s
+    out = result.to_dict()
+    assert out["flat"] is True and out["delay_s"] == result.delay_s
+    assert out["score_spread"] == result.flat.spread
+    assert out["flat_range_s"] == [0.0, pytest.approx(0.15)]
+
+
+def test_a_flat_score_without_a_measured_delay_gives_no_tau() -> None:
+    result = calibrate_delay(
+        load_config(),
+        tau_grid(0.0, 0.15, 0.01, 0.001),
+        runner=SurfaceRunner(0.083, curvature=1e-8),
+        probe_s=0.0,
+    )
+    assert result.flat is not None and result.flat.is_flat
+    assert result.delay is None and result.tau_s is None and result.tau_source is None
+    assert result.sweep_tau_s is not None  # still reported, but not as a choice
+
+
+def _trials(scores: dict[float, float]) -> list[Trial]:
+    return [
+        Trial("coarse", tau, score, {}, TrialOutcome(metrics={"fw_rms": score}))
+        for tau, score in scores.items()
+    ]
+
+
+def test_flatness_uses_the_noise_of_the_repeats_when_it_exceeds_the_resolution() -> None:
+    scores = {0.0: 0.95, 0.02: 0.94, 0.04: 0.915, 0.06: 0.91, 0.08: 0.914, 0.1: 0.94}
+    quiet = flatness(_trials(scores), 0.06, [0.91, 0.9101, 0.9099], resolution=0.002)
+    assert quiet.band == pytest.approx(0.002)
+    assert (quiet.lo_s, quiet.hi_s) == (0.06, 0.06) and not quiet.is_flat
+    # The same curve with repeats that scatter by 0.005: 0.04 to 0.08 is within noise.
+    noisy = flatness(_trials(scores), 0.06, [0.91, 0.915, 0.905], resolution=0.002)
+    assert noisy.noise == pytest.approx(0.005)
+    assert noisy.band == pytest.approx(3 * math.sqrt(2) * 0.005)
+    assert (noisy.lo_s, noisy.hi_s) == (0.04, 0.08) and noisy.is_flat
+    assert noisy.spread == pytest.approx((0.915 - 0.91) / 0.91)
+
+
+@pytest.mark.parametrize(
+    ("controller", "release_rate", "expected_s"),
+    [
+        ("abcc", 12.0, 0.100),  # the shipped tau_c for the default 50 ms actuator
+        ("abcc-paper", 12.0, 0.050),  # the paper's window is the delay itself
+        # No limit: the prediction must advance the 2 Hz motion by the delay.
+        ("abcc", 0.0, math.tan(2 * math.pi * 2.0 * 0.05) / (2 * math.pi * 2.0)),
+    ],
+)
+def test_tau_for_a_measured_delay_is_what_each_law_needs(
+    controller: str, release_rate: float, expected_s: float
+) -> None:
+    tau = tau_for_delay(0.05, controller, release_rate, 2.0)
+    assert tau == pytest.approx(expected_s, rel=1e-9)
+    if release_rate == 0.0:
+        assert compensated_delay_s(tau, 2.0) == pytest.approx(0.05, rel=1e-9)
 
 
 # -- on the simulated plant ----------------------------------------------------------
@@ -204,7 +315,7 @@ def pool() -> Iterator[SimulatorRunner]:
 
 
 def _sweep(
-    pool: SimulatorRunner, tau_max_s: float = 0.12, **overrides: object
+    pool: SimulatorRunner, tau_max_s: float = 0.12, probe_s: float = 0.0, **overrides: object
 ) -> CalibrationResult:
     pool.stopped_by = None
     return calibrate_delay(
@@ -212,13 +323,16 @@ def _sweep(
         tau_grid(0.0, tau_max_s, 0.01, 0.001),
         runner=pool,
         refine_step_s=0.002,
+        probe_s=probe_s,
     )
 
 
 def test_simulated_runs_score_the_passive_seat_as_one_and_measure_every_metric(
     pool: SimulatorRunner,
 ) -> None:
-    result = calibrate_delay(_sim_config(), [0.0, 0.04], runner=pool, refine_step_s=0.0, **FAST)
+    result = calibrate_delay(
+        _sim_config(), [0.0, 0.04], runner=pool, refine_step_s=0.0, probe_s=0.0, **FAST
+    )
     assert result.complete
     assert result.passive is not None and result.passive.score == pytest.approx(1.0)
     for trial in result.trials:
@@ -236,6 +350,9 @@ PREDICTION_ONLY = {"controller.release_rate_a_s": 0.0}
 
 def test_default_plant_delay_is_found_between_30_and_60_ms(pool: SimulatorRunner) -> None:
     result = _sweep(pool, **PREDICTION_ONLY)
+    # With the limit off the score has a minimum the noise cannot move: a choice.
+    assert result.flat is not None and not result.flat.is_flat
+    assert result.tau_source == "sweep"
     assert result.tau_s is not None and 0.030 <= result.tau_s <= 0.060
     best = result.best
     zero = next(t for t in result.trials if t.tau_s == 0.0)
@@ -259,34 +376,46 @@ def test_chosen_tau_follows_the_plant_delay(pool: SimulatorRunner) -> None:
         assert measured == pytest.approx(d + 0.010, abs=0.015)
 
 
-def test_with_the_release_limit_the_sweep_still_beats_zero_window_and_abc(
+def test_with_the_release_limit_the_score_is_flat_and_tau_is_set_from_the_measured_delay(
     pool: SimulatorRunner,
 ) -> None:
-    # The default law: the score is flat in tau_c (the limit delays every release, so
-    # where its minimum falls is not the delay); what the sweep picks must still pay off.
-    result = _sweep(pool, tau_max_s=0.2)
+    # The default law: the limit delays every release, so the score hardly moves with
+    # tau_c (README: 0.904 to 0.906 from 40 to 150 ms) and where its minimum falls is not
+    # the delay. That is reported as flat, and tau_c comes from the measured delay.
+    result = _sweep(pool, tau_max_s=0.15, probe_s=5.0)
+    assert result.flat is not None and result.flat.is_flat
+    assert result.flat.hi_s - result.flat.lo_s >= 0.04
+    assert result.flat.spread <= 0.005
+    assert result.delay_s == pytest.approx(0.050, abs=0.005)
+    assert result.tau_source == "delay"
+    assert result.tau_s == pytest.approx(TAU_PER_DELAY_RELEASE_LIMITED * result.delay_s, abs=6e-4)
+    # The compensator still pays off within the band, against tau_c = 0 and ABC.
     zero = next(t for t in result.trials if t.tau_s == 0.0)
     assert result.best is not None and result.abc is not None
     assert result.best.score < zero.score and result.best.score < result.abc.score
-    assert result.tau_s is not None and result.tau_s > 0.0
 
 
 def test_daemon_runs_reproduce_the_simulator_and_end_at_zero_amps() -> None:
     config = _sim_config()
     grid = [0.0, 0.02, 0.04]
     kw: dict[str, Any] = {"settle_s": 1.0, "measure_s": 2.0, "refine_step_s": 0.0}
+    kw.update(probe_s=3.0, repeats=1)
     with SimulatorRunner(workers=1) as sim:
         fast = calibrate_delay(config, grid, runner=sim, **kw)
     with DaemonRunner(pause_s=0.0, handle_signals=False) as daemon:
         slow = calibrate_delay(config, grid, runner=daemon, **kw)
     assert slow.complete
+    # The identification trial is the daemon's on both runners: the same record.
+    assert fast.delay is not None and slow.delay == fast.delay
+    assert slow.probe is not None
+    assert slow.probe.final_current_a == 0.0 and not slow.probe.amplifier_enabled_at_exit
     # Two ways to run the same loop: the compiled whole-run simulator and the daemon
     # stepping the sim backend tick by tick on the virtual clock.
     for a, b in zip(fast.trials, slow.trials, strict=True):
         assert a.tau_s == b.tau_s
         assert b.metrics["fw_rms"] == pytest.approx(a.metrics["fw_rms"], rel=1e-9)
         assert b.metrics["rms_rd"] == pytest.approx(a.metrics["rms_rd"], rel=1e-9)
-    for trial in (*slow.trials, slow.passive, slow.abc):
+    for trial in (*slow.trials, *slow.repeats, slow.passive, slow.abc):
         assert trial is not None
         assert trial.outcome.final_current_a == 0.0
         assert not trial.outcome.amplifier_enabled_at_exit
@@ -311,6 +440,7 @@ def test_stop_during_a_daemon_run_ends_the_sweep_safely_with_the_partial_table()
             settle_s=1.0,
             measure_s=2.0,
             refine_step_s=0.0,
+            probe_s=0.0,
         )
     assert not result.complete and result.stopped_by == "SIGINT"
     assert [t.tau_s for t in result.trials] == [0.0, 0.02]
@@ -319,6 +449,26 @@ def test_stop_during_a_daemon_run_ends_the_sweep_safely_with_the_partial_table()
     assert result.tau_s == 0.0  # chosen among the complete runs only
     for trial in (*result.trials, result.passive, result.abc):
         assert trial is not None and trial.outcome.final_current_a == 0.0
+
+
+def test_stop_during_the_identification_trial_ends_safely_with_no_sweep_and_no_delay() -> None:
+    config = _sim_config()
+
+    def hook(tick: int) -> None:
+        if tick == 2500:  # in the middle of the pattern (1 s at 0 A, then 3 s)
+            runner.stop.set("SIGINT")
+
+    runner = DaemonRunner(pause_s=0.0, handle_signals=False, tick_hook=hook)
+    with runner:
+        result = calibrate_delay(
+            config, [0.0, 0.02], runner=runner, probe_s=3.0, probe_settle_s=1.0, **FAST
+        )
+    assert not result.complete and result.stopped_by == "SIGINT"
+    assert result.probe is not None and result.probe.stopped_by == "SIGINT"
+    assert result.probe.final_current_a == 0.0 and not result.probe.amplifier_enabled_at_exit
+    assert result.delay is None and result.delay_error is not None
+    assert result.passive is None and not result.trials  # nothing ran after the stop
+    assert result.tau_s is None
 
 
 # -- writing tau_c into a config -----------------------------------------------------
