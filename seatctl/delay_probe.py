@@ -320,7 +320,8 @@ def run_probe(
     period_s = config.runtime.period_s
     n_ticks = round((settle_s + measure_s) / period_s)
     pattern = probe_pattern(n_ticks, period_s, config.watchdog.i_max_a, seed, lead_s=settle_s)
-    gated = ProbeBackend(backend if backend is not None else open_backend(config), pattern, period_s)
+    inner = backend if backend is not None else open_backend(config)
+    gated = ProbeBackend(inner, pattern, period_s)
     started = time.monotonic()
     result = run_daemon(
         config,
