@@ -175,7 +175,7 @@ def write_report(recording: Path, out_dir: Path) -> RunReport:
     InputFileError
         The file is missing, not HDF5, not a seatctl recording, or lacks a channel.
     UsageError
-        ``out_dir`` exists and is not a directory.
+        ``out_dir`` exists and is not a directory, or cannot be created or written.
     """
     from seatctl.metrics.loading import load_h5
     from seatctl.metrics.summary import compute_metrics
@@ -194,8 +194,8 @@ def write_report(recording: Path, out_dir: Path) -> RunReport:
     if len(rec) == 0:
         raise InputFileError(str(recording), "the recording has no rows")
     config = rec.config
-    skip_s = float(_recorded(rec.attrs, config, "metrics.skip_s", 2.0))
-    mtvv_window_s = float(_recorded(rec.attrs, config, "metrics.mtvv_window_s", 1.0))
+    skip_s = _recorded_seconds(recording, rec.attrs, config, "metrics.skip_s", 2.0)
+    mtvv_window_s = _recorded_seconds(recording, rec.attrs, config, "metrics.mtvv_window_s", 1.0)
     fs_hz = 1.0 / rec.period_s
 
     metrics: dict[str, float] = {}
@@ -229,8 +229,11 @@ def write_report(recording: Path, out_dir: Path) -> RunReport:
     summary = {key: str(_recorded(rec.attrs, config, key, "")) for key in SUMMARY_KEYS}
     summary = {k: v for k, v in summary.items() if v != ""}
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    plots = _figures(rec, samples, fs_hz, out_dir, summary)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        plots = _figures(rec, samples, fs_hz, out_dir, summary)
+    except OSError as exc:
+        raise _unwritable(out_dir, exc) from exc
     report = RunReport(
         recording=recording,
         markdown=out_dir / "report.md",
@@ -245,8 +248,19 @@ def write_report(recording: Path, out_dir: Path) -> RunReport:
         config=summary,
         note=note,
     )
-    report.markdown.write_text(_markdown(report, rec.attrs, skip_s), encoding="utf-8")
+    try:
+        report.markdown.write_text(_markdown(report, rec.attrs, skip_s), encoding="utf-8")
+    except OSError as exc:
+        raise _unwritable(out_dir, exc) from exc
     return report
+
+
+def _unwritable(out_dir: Path, exc: OSError) -> UsageError:
+    where = f" ({exc.filename})" if exc.filename else ""
+    return UsageError(
+        f"--out {out_dir}: cannot write the report there{where}: {exc.strerror or exc} "
+        "(allowed: a directory this user can create and write)"
+    )
 
 
 def _recorded(attrs: Mapping[str, Any], config: Mapping[str, Any], key: str, default: Any) -> Any:
@@ -260,6 +274,19 @@ def _recorded(attrs: Mapping[str, Any], config: Mapping[str, Any], key: str, def
     if node is not None:
         return node
     return attrs.get(key, default)
+
+
+def _recorded_seconds(
+    recording: Path, attrs: Mapping[str, Any], config: Mapping[str, Any], key: str, default: float
+) -> float:
+    value = _recorded(attrs, config, key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InputFileError(
+            str(recording), f"recorded '{key}' is {value!r} (allowed: a finite number of seconds)"
+        )
+    if value < 0:
+        raise InputFileError(str(recording), f"recorded '{key}' is {value!r} (allowed: >= 0 s)")
+    return float(value)
 
 
 def _timing(channels: Mapping[str, NDArray[np.float64]]) -> dict[str, float]:

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import collections
 import json
-import math
 import re
 import threading
 from collections.abc import Mapping, Sequence
@@ -47,7 +46,7 @@ import numpy.typing as npt
 
 from seatctl import __version__
 from seatctl.config import Config, flatten, to_dict
-from seatctl.errors import InputFileError
+from seatctl.runtime.recording import DATASET, TICK_FIELD, Recording, read_recording
 
 __all__ = [
     "Recorder",
@@ -57,8 +56,6 @@ __all__ = [
     "read_recording",
 ]
 
-DATASET = "data"
-TICK_FIELD = "tick"
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
@@ -223,6 +220,8 @@ class Recorder:
                 maxshape=(None,),
                 chunks=(block_ticks,),
                 dtype=self.dtype,
+                # A checksum per chunk: a damaged file is refused on reading, not used.
+                fletcher32=True,
             )
             root = self._file.attrs
             root["seatctl_version"] = __version__
@@ -378,105 +377,3 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-@dataclass(frozen=True, slots=True)
-class Recording:
-    """A recording read back from disk.
-
-    Attributes
-    ----------
-    channels
-        Channel name → float64 array, one value per recorded tick.
-    attrs
-        Root attributes (strings decoded, numpy scalars as Python values).
-    period_s
-        Tick period [s].
-    tick
-        Tick index of each row (gaps where blocks were dropped).
-    """
-
-    channels: dict[str, npt.NDArray[np.float64]]
-    attrs: dict[str, Any]
-    period_s: float
-    tick: npt.NDArray[np.int64]
-
-    @property
-    def complete(self) -> bool:
-        """True when the recorder closed the file (False after a crash or kill)."""
-        return bool(self.attrs.get("complete", 0))
-
-    @property
-    def time_s(self) -> npt.NDArray[np.float64]:
-        """Nominal time of each row [s] (``tick * period_s``)."""
-        return self.tick.astype(np.float64) * self.period_s
-
-    @property
-    def config(self) -> dict[str, Any]:
-        """The resolved config as nested dicts (empty when the file has none)."""
-        text = self.attrs.get("config_json")
-        return json.loads(text) if isinstance(text, str) else {}
-
-    def __len__(self) -> int:
-        return len(self.tick)
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, bytes):
-        return value.decode("utf-8", "replace")
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def read_recording(path: str | Path) -> Recording:
-    """Read a recording written by :class:`Recorder`, complete or cut short by a kill.
-
-    Parameters
-    ----------
-    path
-        The HDF5 file.
-
-    Returns
-    -------
-    Recording
-
-    Raises
-    ------
-    InputFileError
-        When the file is missing, not HDF5, or not a seatctl recording.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise InputFileError(str(path), "no such recording file")
-    try:
-        # swmr=True reads files whose writer was killed (still marked "open for write").
-        f = h5py.File(path, "r", libver="latest", swmr=True)
-    except OSError:
-        try:
-            f = h5py.File(path, "r")
-        except OSError as exc:
-            raise InputFileError(str(path), f"not a readable HDF5 file ({exc})") from exc
-    with f:
-        if DATASET not in f or f[DATASET].dtype.names is None:
-            raise InputFileError(str(path), f"no '/{DATASET}' table; not a seatctl recording")
-        data = f[DATASET][()]
-        attrs = {key: _plain(value) for key, value in f.attrs.items()}
-    names = [n for n in data.dtype.names if n != TICK_FIELD]
-    channels: dict[str, npt.NDArray[np.float64]] = {
-        n: np.ascontiguousarray(data[n], dtype=np.float64) for n in names
-    }
-    tick = (
-        np.ascontiguousarray(data[TICK_FIELD], dtype=np.int64)
-        if TICK_FIELD in data.dtype.names
-        else np.arange(len(data), dtype=np.int64)
-    )
-    period = attrs.get("period_s")
-    if period is None:
-        config = json.loads(attrs["config_json"]) if "config_json" in attrs else {}
-        period = config.get("runtime", {}).get("period_s")
-    if period is None or not math.isfinite(float(period)) or float(period) <= 0:
-        raise InputFileError(str(path), "no period_s attribute; cannot time the rows")
-    return Recording(channels=channels, attrs=attrs, period_s=float(period), tick=tick)
