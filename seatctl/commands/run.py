@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.errors import UsageError
 from seatctl.keys import METRIC_KEYS
+
+#: Exit status of a run whose seat was stopped safely but whose recording failed.
+EXIT_RECORDING_FAILED = 1
 
 
 def register(sub: Any) -> None:
@@ -74,9 +76,9 @@ def run(args: argparse.Namespace) -> int:
     if config.backend.name == "sim" and config.runtime.pacing == "input":
         raise UsageError("the sim backend has no packets to pace on: use --pacing clock")
     if args.record is not None:
-        record_dir = Path(args.record).resolve().parent
-        if not record_dir.is_dir():
-            raise UsageError(f"--record {args.record}: folder {record_dir} does not exist")
+        from seatctl.runtime.recorder import check_record_target
+
+        check_record_target(args.record)  # exit 2 before anything is opened or energised
     configure_logging(args.log_level)
     duration = args.duration
     if duration is None and config.runtime.clock == "virtual":
@@ -100,13 +102,18 @@ def run(args: argparse.Namespace) -> int:
             "activated_monotonic_s": result.activated_monotonic_s,
             "first_tick_monotonic_s": result.first_tick_monotonic_s,
             "record": result.record_path,
+            "recording_failed": bool(result.record_error),
+            "record_error": result.record_error,
+            "record_rows_written": result.record_rows_written,
+            "record_dropped_blocks": result.record_dropped_blocks,
         }
     )
     if args.json:
         print_json(payload)
     else:
         _print_summary(payload)
-    return 0
+    # The seat was stopped safely either way; a failed recording is still a failed run.
+    return EXIT_RECORDING_FAILED if result.record_error else 0
 
 
 def _print_summary(payload: dict[str, Any]) -> None:
@@ -138,5 +145,14 @@ def _print_summary(payload: dict[str, Any]) -> None:
         print("backend: " + ", ".join(f"{k} {v}" for k, v in payload["backend_counters"].items()))
     if payload["refused_privileges"]:
         print("refused privileges: " + ", ".join(payload["refused_privileges"]))
-    if payload["record"]:
-        print(f"recorded {payload['record']}")
+    if payload["recording_failed"]:
+        print(
+            f"RECORDING FAILED {payload['record']}: {payload['record_error']} "
+            f"({payload['record_rows_written']} of {payload['ticks']} rows on disk)"
+        )
+    elif payload["record"]:
+        dropped = payload["record_dropped_blocks"]
+        print(
+            f"recorded {payload['record']} ({payload['record_rows_written']} rows"
+            + (f", {dropped} blocks dropped: the disk fell behind)" if dropped else ")")
+        )

@@ -102,6 +102,11 @@ class RunResult:
     first_tick_monotonic_s: float = math.nan
     #: From the creation of this process to the first control tick [s].
     startup_s: float = math.nan
+    #: The recording's first error (disk full, I/O error), empty when it succeeded.
+    record_error: str = ""
+    #: Rows on disk and blocks lost, when recording.
+    record_rows_written: int = 0
+    record_dropped_blocks: int = 0
 
 
 class StopFlag:
@@ -181,6 +186,7 @@ class ControlDaemon:
         self.timing = TimingStats(period_s)
         self.metrics_buffer = MetricsBuffer()
         self.recorder = recorder
+        self.recorder_stats: Any = None
         self.row = np.zeros(len(RECORD_CHANNELS))
         # Children (fake peers, load generators) must not speak for this service.
         self.notifier = SdNotifier(log=self.log, unset_environment=True)
@@ -308,7 +314,8 @@ class ControlDaemon:
             self.backend.close()
         finally:
             if self.recorder is not None:
-                self.recorder.close()
+                # After the safe stop: a slow or failed recording never delays 0 A.
+                self.recorder_stats = self.recorder.close()
             self.notifier.close()
 
     # -- the loop --------------------------------------------------------------------
@@ -513,8 +520,6 @@ def run_daemon(
     from seatctl.runtime.startup import process_start_monotonic_s
 
     period_s = config.runtime.period_s
-    if backend is None:
-        backend = open_backend(config)
     recorder = None
     if record is not None:
         from seatctl.runtime.recorder import Recorder, config_attrs
@@ -534,8 +539,20 @@ def run_daemon(
             period_s=period_s,
             # On the virtual clock the loop outruns any disk: wait for it.
             drop_when_behind=config.runtime.clock != "virtual",
+            log=get_logger("seatctl.recorder"),
         )
-    daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder)
+    try:
+        if backend is None:
+            backend = open_backend(config)
+        daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder)
+        if recorder is not None:
+            # The recorder process started above, in parallel with the kernels' loading;
+            # its file must exist before anything is energised.
+            recorder.wait_ready()
+    except BaseException:
+        if recorder is not None:
+            recorder.close()
+        raise
     stop = stop if stop is not None else StopFlag()
     max_ticks = None if duration_s is None else int(round(duration_s / period_s))
     stopped_by = "error"
@@ -583,4 +600,9 @@ def run_daemon(
         activated_monotonic_s=daemon.activated_monotonic_s,
         first_tick_monotonic_s=daemon.first_tick_monotonic_s,
         startup_s=daemon.first_tick_monotonic_s - process_start_monotonic_s(),
+        record_error=daemon.recorder_stats.writer_error if daemon.recorder_stats else "",
+        record_rows_written=daemon.recorder_stats.rows_written if daemon.recorder_stats else 0,
+        record_dropped_blocks=(
+            daemon.recorder_stats.dropped_blocks if daemon.recorder_stats else 0
+        ),
     )

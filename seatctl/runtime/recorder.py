@@ -1,10 +1,11 @@
-"""HDF5 recorder: one row per tick, written off the loop thread, readable after kill -9.
+"""HDF5 recorder: one row per tick, written by a separate process, readable after kill -9.
 
 File layout (chosen so MATLAB's ``h5read`` and pandas need no glue):
 
 - ``/data``: one resizable, chunked, 1-D dataset of a **compound** type, one row per
   tick: field ``tick`` (int64, the append count, so gaps from dropped blocks show) and
-  one float64 field per channel, in the order given. MATLAB:
+  one float64 field per channel, in the order given; every chunk carries a Fletcher-32
+  checksum, so damage is found on reading. MATLAB:
   ``d = h5read('run.h5', '/data'); plot(d.tick, d.acc_seat)`` (a struct of column
   vectors). Python: ``pandas.DataFrame(h5py.File('run.h5')['data'][()])`` gives one
   column per channel, or :func:`read_recording`.
@@ -15,48 +16,90 @@ File layout (chosen so MATLAB's ``h5read`` and pandas need no glue):
   ``rows_written``, ``dropped_blocks``, ``complete`` (1), ``closed_utc``. Booleans are
   stored as 0/1 integers, which every HDF5 reader understands alike.
 
-One compound dataset rather than a dataset per channel because the writer thread shares
-the GIL with the loop: one resize and one write per block cost ~0.25 ms on the
-development VM against ~1 ms for twenty per-channel datasets.
+Who does what: the loop copies each row into a block of a preallocated ring in shared
+memory (:mod:`seatctl.runtime.recorder_ring`) and hands full blocks over by bumping a
+counter, without a lock, a system call or another thread in its process; a recorder
+process (:mod:`seatctl.runtime.recorder_writer`) drains the ring into the file. When h5py
+ran in a writer thread of the daemon, it took the GIL for each block and the tick after
+every hand-off woke late (issue 12, item 10; ``seatctl report`` shows the hand-off
+aligned timing of any recording).
 
 Crash safety: the file is in SWMR mode (``libver='latest'``), so it is consistent
 after every flush; the writer flushes after each block, and a block spans half the flush
-interval, so a kill -9 loses at most ``flush_interval_s / 2`` plus the writer's latency
-(≤ 1 s). The flush hands data to the OS, not to the disk (no fsync): a kill loses
-nothing more, a power cut may. A killed file still carries SWMR's "open for writing"
-mark: open it with ``h5py.File(path, 'r', swmr=True)`` (what :func:`read_recording`
-does) or clear the mark with ``h5clear -s path`` before MATLAB opens it.
+interval, so a kill -9 of the daemon loses at most ``flush_interval_s / 2`` plus the
+writer's polling delay (< 1 s). The recorder process sees the daemon die (end of file on
+its pipe), writes what was handed off and closes the file, not marked complete. The
+flush hands data to the OS, not to the disk (no fsync): a kill loses nothing more, a
+power cut may. A file whose recorder process was killed too still carries SWMR's "open
+for writing" mark: :func:`read_recording` opens it; ``h5clear -s path`` clears the mark
+before MATLAB opens it.
+
+A write error (disk full, I/O error) is logged by the recorder process at once; the loop
+goes on (a recording is never worth a late command), :meth:`Recorder.close` returns the
+error in its :class:`RecorderStats`, and ``seatctl run`` exits 1 with the summary.
 """
 
 from __future__ import annotations
 
-import collections
+import contextlib
 import json
+import os
 import re
-import threading
+import select
+import stat
+import subprocess
+import sys
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import numpy.typing as npt
 
 from seatctl import __version__
 from seatctl.config import Config, flatten, to_dict
-from seatctl.runtime.recording import DATASET, TICK_FIELD, Recording, read_recording
+from seatctl.errors import InputFileError
+from seatctl.runtime.recorder_ring import CONSUMED, PUBLISHED, ROWS_WRITTEN, WRITER_DROPPED, Ring
+from seatctl.runtime.recording import TICK_FIELD, Recording, read_recording
 
 __all__ = [
     "Recorder",
     "RecorderStats",
     "Recording",
+    "check_record_target",
     "config_attrs",
     "read_recording",
 ]
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+#: Kernel pseudo-filesystems: files there are interfaces to the kernel, not storage.
+PSEUDO_FILESYSTEMS = frozenset(
+    {
+        "proc",
+        "sysfs",
+        "cgroup",
+        "cgroup2",
+        "debugfs",
+        "tracefs",
+        "securityfs",
+        "devpts",
+        "configfs",
+        "bpf",
+        "pstore",
+        "efivarfs",
+        "fusectl",
+        "binfmt_misc",
+        "mqueue",
+        "hugetlbfs",
+    }
+)
+#: How long the recorder process may take to start and create the file [s].
+START_TIMEOUT_S = 60.0
+#: How long close() waits for the last blocks and the final attributes [s].
+CLOSE_TIMEOUT_S = 60.0
 
 
 def config_attrs(config: Config) -> dict[str, Any]:
@@ -90,6 +133,85 @@ def _attr_value(value: Any) -> Any:
         return json.dumps(value, default=str)
     return value
 
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _filesystem_type(directory: Path) -> str:
+    # The mount that holds `directory`: the longest mount point that is a prefix of it.
+    best, fstype = "", ""
+    try:
+        with open("/proc/self/mountinfo", encoding="utf-8") as mounts:
+            for line in mounts:
+                fields = line.split()
+                if " - " not in line or len(fields) < 5:
+                    continue
+                point = fields[4].replace("\\040", " ")
+                inside = str(directory) == point or str(directory).startswith(
+                    point.rstrip("/") + "/"
+                )
+                if inside and len(point) >= len(best):
+                    best, fstype = point, line.split(" - ", 1)[1].split()[0]
+    except OSError:
+        return ""
+    return fstype
+
+
+def check_record_target(path: str | Path) -> Path:
+    """Check that a recording can be created at ``path``, before anything is energised.
+
+    The file is created (empty) to prove it: a read-only folder, a missing folder, a
+    directory, a device such as ``/dev/null`` or a file on a kernel pseudo-filesystem
+    (``/proc``, ``/sys``) is refused with the path and the reason.
+
+    Parameters
+    ----------
+    path
+        The ``--record`` file.
+
+    Returns
+    -------
+    Path
+        The path, resolved (symbolic links followed).
+
+    Raises
+    ------
+    InputFileError
+        When no recording can be written there.
+    """
+    given = str(path)
+    resolved = Path(path).expanduser().resolve()
+    folder = resolved.parent
+    fstype = _filesystem_type(folder)
+    if fstype in PSEUDO_FILESYSTEMS:
+        raise InputFileError(
+            given,
+            f"--record: {folder} is on a kernel pseudo-filesystem ({fstype}), not storage "
+            "(allowed: a regular file on a disk or tmpfs)",
+        )
+    if resolved.is_dir():
+        raise InputFileError(given, "--record: is a directory (allowed: a regular file)")
+    if resolved.exists() and not resolved.is_file():
+        raise InputFileError(
+            given, "--record: is a device, pipe or socket (allowed: a regular file)"
+        )
+    if not folder.is_dir():
+        raise InputFileError(given, f"--record: folder {folder} does not exist")
+    try:
+        fd = os.open(resolved, os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            is_regular = stat.S_ISREG(os.fstat(fd).st_mode)
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        raise InputFileError(
+            given, f"--record: cannot create the file: {exc.strerror or exc}"
+        ) from exc
+    if not is_regular:
+        raise InputFileError(given, "--record: not a regular file (allowed: a regular file)")
+    return resolved
+
 
 @dataclass(frozen=True, slots=True)
 class RecorderStats:
@@ -100,11 +222,11 @@ class RecorderStats:
     ticks
         Rows appended by the loop.
     rows_written
-        Rows in the file.
+        Rows in the file (flushed).
     dropped_blocks
         Blocks discarded because the writer had fallen behind (or had failed).
     writer_error
-        The writer's first error, empty when none.
+        The writer's first error, empty when none: the recording failed.
     """
 
     ticks: int
@@ -112,20 +234,26 @@ class RecorderStats:
     dropped_blocks: int
     writer_error: str
 
+    @property
+    def failed(self) -> bool:
+        """True when the recording is not what the loop appended (a write error)."""
+        return bool(self.writer_error)
+
 
 class Recorder:
-    """Append one float64 row per tick to an HDF5 file from a background writer thread.
+    """Append one float64 row per tick to an HDF5 file written by a recorder process.
 
     The loop calls :meth:`append` with its preallocated row; the row is copied into the
-    current block of a small preallocated pool, and full blocks are handed to the writer
-    thread. If the writer falls behind and no free block is left, the filled block is
-    dropped and counted instead of blocking the loop (a late command is worse than a
-    hole in the recording; the ``tick`` field shows where the hole is).
+    current block of a ring in shared memory, and a full block is handed off by bumping
+    a counter the recorder process polls. If the writer falls behind and no free block
+    is left, the filled block is dropped and counted instead of blocking the loop (a
+    late command is worse than a hole in the recording; the ``tick`` field shows where
+    the hole is).
 
     Parameters
     ----------
     path
-        File to create (overwritten).
+        File to create (overwritten); checked with :func:`check_record_target`.
     channels
         Channel names, identifiers (MATLAB struct fields): letters, digits, underscore.
     attrs
@@ -138,13 +266,16 @@ class Recorder:
     period_s
         Tick period [s], stored as the ``period_s`` attribute (default: ``attrs``'s).
     buffers
-        Blocks in the pool (≥ 2): how far the writer may fall behind before drops.
+        Blocks in the ring (≥ 2): how far the writer may fall behind before drops.
     drop_when_behind
-        True (real-time pacing): a full pool drops the block rather than wait. False
+        True (real-time pacing): a full ring drops the block rather than wait. False
         (virtual clock, offline runs faster than real time): :meth:`append` waits for
         the writer, because there is no deadline to miss and a hole would be a loss.
     log
-        structlog logger for the writer's first error and the close summary.
+        structlog logger for the close summary (the recorder process logs a write error
+        itself, when it happens).
+    write_delay_s
+        Fault drill for tests: the recorder process sleeps this long before each block.
     """
 
     def __init__(
@@ -159,6 +290,7 @@ class Recorder:
         buffers: int = 4,
         drop_when_behind: bool = True,
         log: Any = None,
+        write_delay_s: float = 0.0,
     ) -> None:
         names = list(channels)
         bad = [n for n in names if not _NAME.match(n) or n == TICK_FIELD]
@@ -179,72 +311,80 @@ class Recorder:
             )
         if block_ticks < 1:
             raise ValueError("block_ticks must be >= 1")
-        self.path = Path(path)
+        existed = Path(path).exists()
+        self.path = check_record_target(path)
         self.channels: tuple[str, ...] = tuple(names)
         self.block_ticks = block_ticks
         self.flush_interval_s = flush_interval_s
         self._log = log
         self._width = len(names)
+        self._buffers = buffers
+        self._drop_when_behind = drop_when_behind
         self.dtype = np.dtype([(TICK_FIELD, "<i8")] + [(name, "<f8") for name in names])
-
-        # Preallocated pool. Each block is viewed twice: as records for h5py, and as a
-        # plain (rows, 1 + channels) float64 matrix so that append is one row copy.
-        self._blocks = [np.zeros(block_ticks, dtype=self.dtype) for _ in range(buffers)]
+        self._ring = Ring.create(buffers, block_ticks, self.dtype)
+        # Each block is viewed twice: as records for the file, and as a plain
+        # (rows, 1 + channels) float64 matrix so that append is one row copy.
         self._as_f8 = [
-            b.view(np.float64).reshape(block_ticks, 1 + self._width) for b in self._blocks
+            b.view(np.float64).reshape(block_ticks, 1 + self._width) for b in self._ring.blocks
         ]
-        self._as_i8 = [b.view(np.int64).reshape(block_ticks, 1 + self._width) for b in self._blocks]
-        self._current = 0
+        self._as_i8 = [
+            b.view(np.int64).reshape(block_ticks, 1 + self._width) for b in self._ring.blocks
+        ]
+        self._header = self._ring.header
+        self._published = 0
         self._rows: npt.NDArray[np.float64] = self._as_f8[0][:, 1:]
         self._ticks_col: npt.NDArray[np.int64] = self._as_i8[0][:, 0]
         self._fill = 0
-        # Single producer (loop) / single consumer (writer) per deque; CPython's deque
-        # append/popleft are atomic, so no lock is taken on the loop side.
-        self._free: collections.deque[int] = collections.deque(range(1, buffers))
-        self._full: collections.deque[tuple[int, int]] = collections.deque()
-        self._wake = threading.Event()
-        self._freed = threading.Event()
-        self._drop_when_behind = drop_when_behind
-        self._stop = False
         self._closed = False
+        self._ready = False
+        self._loop_dropped = 0
+        self._final: dict[str, Any] | None = None
+        self._snapshot: RecorderStats | None = None
+        self._error = ""
         self.ticks = 0
-        self.dropped_blocks = 0
-        self.rows_written = 0
-        self.writer_error = ""
 
-        self._file = h5py.File(self.path, "w", libver="latest")
+        root: dict[str, Any] = {
+            "seatctl_version": __version__,
+            "channels": list(names),
+            "block_ticks": block_ticks,
+            "flush_interval_s": flush_interval_s,
+            "created_utc": datetime.now(UTC).isoformat(),
+            "complete": 0,
+        }
+        root.update({key: _attr_value(value) for key, value in attrs.items()})
+        if period_s is not None:
+            root["period_s"] = float(period_s)
+        spec = {
+            "path": str(self.path),
+            "channels": names,
+            "block_ticks": block_ticks,
+            "buffers": buffers,
+            "attrs": root,
+            # Polled, not woken: a wake-up of the writer right after each hand-off would
+            # put its work at the same place of every block, where the loop sees it.
+            "poll_s": min(0.05, flush_interval_s / 10.0),
+            "write_delay_s": float(write_delay_s),
+        }
         try:
-            self._dataset = self._file.create_dataset(
-                DATASET,
-                shape=(0,),
-                maxshape=(None,),
-                chunks=(block_ticks,),
-                dtype=self.dtype,
-                # A checksum per chunk: a damaged file is refused on reading, not used.
-                fletcher32=True,
-            )
-            root = self._file.attrs
-            root["seatctl_version"] = __version__
-            root["channels"] = list(names)
-            root["block_ticks"] = block_ticks
-            root["flush_interval_s"] = flush_interval_s
-            root["created_utc"] = datetime.now(UTC).isoformat()
-            root["complete"] = 0
-            for key, value in attrs.items():
-                root[key] = _attr_value(value)
-            if period_s is not None:
-                root["period_s"] = float(period_s)
-            # SWMR must be switched on after every object and attribute exists: from
-            # here on the file only grows, and stays readable if we are killed.
-            self._file.swmr_mode = True
+            self._proc = _start_writer(self._ring.fd)
+            assert self._proc.stdin is not None and self._proc.stdout is not None
+            self._control = self._proc.stdin.fileno()
+            self._replies = self._proc.stdout.fileno()
+            self._reply_buffer = b""
+            os.write(self._control, (json.dumps(spec) + "\n").encode())
+            # Nudges from append() must never block the loop.
+            os.set_blocking(self._control, False)
         except BaseException:
-            self._file.close()
+            self._ring.close()
+            if not existed:
+                with contextlib.suppress(OSError):
+                    self.path.unlink()
             raise
-        self._thread = threading.Thread(target=self._writer, name="seatctl-recorder", daemon=True)
-        self._thread.start()
+        self._created_file = not existed
 
+    # -- the loop's side ---------------------------------------------------------------
     def append(self, row: npt.NDArray[np.float64]) -> None:
-        """Record one tick (hot path: one row copy, no allocation beyond numpy's view).
+        """Record one tick (hot path: one row copy into shared memory, no system call).
 
         Parameters
         ----------
@@ -261,75 +401,119 @@ class Recorder:
             fill = 0
         self._fill = fill
 
+    def _has_free_slot(self) -> bool:
+        # After publishing, the loop needs one more slot to fill: published + 1 blocks
+        # in flight plus the one being filled must fit in the ring.
+        return self._published + 2 - int(self._header[CONSUMED]) <= self._buffers
+
     def _hand_off(self, rows: int) -> None:
-        if not self._free and not self._drop_when_behind:
-            self._wait_for_free_block()
-        if self._free:
-            self._full.append((self._current, rows))
-            self._select(self._free.popleft())
-            self._wake.set()
+        if not self._has_free_slot() and not self._drop_when_behind:
+            self._wait_for_free_slot()
+        if self._has_free_slot():
+            self._publish(rows)
         else:
             # Writer behind: overwrite this block rather than wait for it.
-            self.dropped_blocks += 1
+            self._loop_dropped += 1
 
-    def _wait_for_free_block(self) -> None:
-        while not self._free and self._thread.is_alive():
-            self._freed.clear()
-            if self._free:  # freed between the check and the clear
-                return
-            self._wake.set()
-            self._freed.wait(0.05)
+    def _publish(self, rows: int) -> None:
+        published = self._published
+        self._ring.slot_rows[published % self._buffers] = rows
+        # The counter last: the writer reads a block only once the counter passed it.
+        self._header[PUBLISHED] = published + 1
+        self._published = published + 1
+        self._select(self._published % self._buffers)
+        if not self._drop_when_behind:
+            self._nudge()
+
+    def _nudge(self) -> None:
+        with contextlib.suppress(BlockingIOError, BrokenPipeError, OSError):
+            os.write(self._control, b"\n")
+
+    def _wait_for_free_slot(self) -> None:
+        # Only without a deadline (virtual clock, close): poll until the writer frees a
+        # slot, unless it has died.
+        while not self._has_free_slot() and self._proc.poll() is None:
+            self._nudge()
+            time.sleep(0.0005)
 
     def _select(self, index: int) -> None:
-        self._current = index
         self._rows = self._as_f8[index][:, 1:]
         self._ticks_col = self._as_i8[index][:, 0]
 
-    def _writer(self) -> None:
-        # Wakes on every handed-off block and at least every half flush interval.
-        while True:
-            self._wake.wait(self.flush_interval_s / 2.0)
-            self._wake.clear()
-            wrote = False
-            while self._full:
-                index, rows = self._full.popleft()
-                if not self.writer_error:
-                    try:
-                        self._write(self._blocks[index][:rows])
-                        wrote = True
-                    except Exception as exc:  # disk full, I/O error: keep the loop alive
-                        self._writer_failed(exc)
-                if self.writer_error:
-                    self.dropped_blocks += 1
-                self._free.append(index)
-                self._freed.set()
-            if wrote:
-                try:
-                    self._file.flush()
-                except Exception as exc:
-                    self._writer_failed(exc)
-            if self._stop and not self._full:
-                return
+    # -- the recorder process ------------------------------------------------------------
+    def _message(self, timeout_s: float) -> dict[str, Any] | None:
+        deadline = time.monotonic() + timeout_s
+        while b"\n" not in self._reply_buffer:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            ready, _, _ = select.select([self._replies], [], [], left)
+            if not ready:
+                return None
+            chunk = os.read(self._replies, 65536)
+            if not chunk:
+                return None  # the process ended
+            self._reply_buffer += chunk
+        line, self._reply_buffer = self._reply_buffer.split(b"\n", 1)
+        try:
+            message: dict[str, Any] = json.loads(line)
+        except ValueError:
+            return {"event": "garbled", "error": line.decode("utf-8", "replace")}
+        return message
 
-    def _write(self, block: npt.NDArray[np.void]) -> None:
-        start = self.rows_written
-        end = start + len(block)
-        self._dataset.resize((end,))
-        self._dataset[start:end] = block
-        self.rows_written = end
+    def _process_ended(self) -> str:
+        code = self._proc.poll()
+        if code is None:
+            return "still running"
+        if code < 0:
+            return f"killed by signal {code * -1}"
+        return f"exit code {code}"
 
-    def _writer_failed(self, exc: BaseException) -> None:
-        if not self.writer_error:
-            self.writer_error = f"{type(exc).__name__}: {exc}"
-            if self._log is not None:
-                self._log.error(
-                    "recorder writer failed; further blocks dropped",
-                    path=str(self.path),
-                    error=self.writer_error,
-                )
+    def wait_ready(self, timeout_s: float = START_TIMEOUT_S) -> None:
+        """Wait until the recorder process has created the file (before energising).
+
+        Raises
+        ------
+        InputFileError
+            The file could not be created, or the recorder process did not start.
+        """
+        if self._ready:
+            return
+        message = self._message(timeout_s)
+        if message is not None and message.get("event") == "ready":
+            self._ready = True
+            return
+        if message is None:
+            problem = f"the recorder process did not start ({self._process_ended()})"
+        else:
+            problem = f"cannot create the recording: {message.get('error', message)}"
+        self._abandon()
+        raise InputFileError(str(self.path), f"--record: {problem}")
+
+    def _abandon(self) -> None:
+        self._closed = True
+        self._error = "recording never started"
+        with contextlib.suppress(OSError):
+            self._proc.kill()
+        self._proc.wait()
+        self._snapshot = RecorderStats(self.ticks, 0, 0, self._error)
+        self._release()
+        if self._created_file:
+            with contextlib.suppress(OSError):
+                if self.path.stat().st_size == 0:
+                    self.path.unlink()
+
+    def _close_pipes(self) -> None:
+        for stream in (self._proc.stdin, self._proc.stdout):
+            if stream is not None:
+                with contextlib.suppress(OSError):
+                    stream.close()
 
     def close(self) -> RecorderStats:
-        """Write the partial block, stop the writer, stamp the final attributes, close.
+        """Write the partial block, let the recorder process finish the file, collect.
+
+        Never raises for a failed recording: the error is in the returned stats (and
+        was logged when it happened).
 
         Returns
         -------
@@ -340,25 +524,72 @@ class Recorder:
             return self.stats()
         self._closed = True
         if self._fill:
-            # Off the hot path now: waiting for the writer to free a block is allowed.
-            self._wait_for_free_block()
-            self._hand_off(self._fill)
+            # The block being filled is the loop's own slot: publishing it is always
+            # allowed, and nothing is filled after it.
+            self._publish(self._fill)
             self._fill = 0
-        self._stop = True
-        self._wake.set()
-        self._thread.join()
-        self._file.close()
-        # Final attributes cannot be written in SWMR mode; reopen normally. This also
-        # clears the "open for writing" mark, so a complete file opens anywhere.
-        with h5py.File(self.path, "r+", libver="latest") as f:
-            f.attrs["ticks"] = self.ticks
-            f.attrs["rows_written"] = self.rows_written
-            f.attrs["dropped_blocks"] = self.dropped_blocks
-            f.attrs["writer_error"] = self.writer_error
-            f.attrs["closed_utc"] = datetime.now(UTC).isoformat()
-            f.attrs["complete"] = 1
-        stats = self.stats()
-        if self._log is not None:
+        final: dict[str, Any] | None = None
+        if not self._ready:
+            started = self._message(START_TIMEOUT_S)
+            if started is not None and started.get("event") == "ready":
+                self._ready = True
+            else:
+                self._error = (
+                    f"cannot create the recording: {started.get('error')}"
+                    if started is not None
+                    else f"the recorder process did not start ({self._process_ended()})"
+                )
+        if self._ready:
+            try:
+                os.set_blocking(self._control, True)
+                closing = {"event": "close", "ticks": self.ticks}
+                closing["dropped_blocks"] = self._loop_dropped
+                os.write(self._control, (json.dumps(closing) + "\n").encode())
+            except OSError:
+                pass  # the process is gone; reading its reply says how
+            final = self._message(CLOSE_TIMEOUT_S)
+            if final is None or final.get("event") != "closed":
+                self._error = (
+                    "the recorder process ended without closing the recording "
+                    f"({self._process_ended()}); rows after the last flush are lost"
+                )
+                final = None
+        if final is None and self._proc.poll() is None:
+            with contextlib.suppress(OSError):
+                self._proc.kill()
+        try:
+            self._proc.wait(timeout=CLOSE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._final = final
+        stats = self._snapshot = self._live_stats()
+        self._release()
+        self._log_close(stats)
+        return stats
+
+    def _release(self) -> None:
+        # Views into the shared memory go first, or the mapping cannot be closed.
+        self._as_f8, self._as_i8 = [], []
+        self._rows = np.zeros((0, self._width))
+        self._ticks_col = np.zeros(0, dtype=np.int64)
+        self._header = np.zeros(0, dtype=np.int64)
+        self._close_pipes()
+        self._ring.close()
+
+    def _log_close(self, stats: RecorderStats) -> None:
+        if self._log is None:
+            return
+        if stats.failed:
+            self._log.error(
+                "recording failed",
+                path=str(self.path),
+                error=stats.writer_error,
+                ticks=stats.ticks,
+                rows_written=stats.rows_written,
+                rows_lost=stats.ticks - stats.rows_written,
+            )
+        else:
             self._log.info(
                 "recording closed",
                 path=str(self.path),
@@ -366,14 +597,62 @@ class Recorder:
                 rows_written=stats.rows_written,
                 dropped_blocks=stats.dropped_blocks,
             )
-        return stats
+
+    def _live_stats(self) -> RecorderStats:
+        final = self._final
+        if final is not None:
+            rows = int(final["rows_written"])
+            writer_dropped = int(final["writer_dropped"])
+            error = str(final.get("error") or self._error)
+        else:
+            header = self._header
+            rows = int(header[ROWS_WRITTEN]) if header.size else 0
+            writer_dropped = int(header[WRITER_DROPPED]) if header.size else 0
+            error = self._error or (self._ring.error() if header.size else "")
+        return RecorderStats(self.ticks, rows, self._loop_dropped + writer_dropped, error)
 
     def stats(self) -> RecorderStats:
-        """Counters so far."""
-        return RecorderStats(self.ticks, self.rows_written, self.dropped_blocks, self.writer_error)
+        """Counters so far (final once closed)."""
+        return self._snapshot if self._snapshot is not None else self._live_stats()
+
+    @property
+    def rows_written(self) -> int:
+        """Rows flushed to the file so far."""
+        return self.stats().rows_written
+
+    @property
+    def dropped_blocks(self) -> int:
+        """Blocks lost so far: the loop's (writer behind) plus the writer's (failed)."""
+        return self.stats().dropped_blocks
+
+    @property
+    def writer_error(self) -> str:
+        """The first error of the recording, empty while none."""
+        return self.stats().writer_error
 
     def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _start_writer(fd: int) -> subprocess.Popen[bytes]:
+    import seatctl
+
+    env = dict(os.environ)
+    # The child must import this very seatctl, however the daemon found it.
+    package_root = str(Path(seatctl.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
+    for name in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID"):
+        env.pop(name, None)  # systemd hears the daemon only
+    return subprocess.Popen(
+        [sys.executable, "-m", "seatctl.runtime.recorder_writer", str(fd)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        pass_fds=(fd,),
+        env=env,
+        # Its own session: a Ctrl-C or hang-up of the daemon's terminal must not end
+        # it before the daemon has closed the recording.
+        start_new_session=True,
+    )

@@ -145,7 +145,12 @@ def _read_file(path: Path, f: h5py.File) -> tuple[npt.NDArray[np.void], dict[str
         raise InputFileError(str(path), f"no '/{DATASET}' table; not a seatctl recording")
     if dataset.ndim != 1:
         raise InputFileError(str(path), f"'/{DATASET}' is not a one-dimensional table")
-    data = np.empty(dataset.shape[0], dtype=dataset.dtype)
+    try:
+        complete = bool(f.attrs.get("complete", 0))
+        rows = dataset.shape[0] if complete else _rows_on_disk(dataset)
+    except (OSError, RuntimeError, KeyError, TypeError) as exc:
+        raise _DamagedError(_corrupt(f"'/{DATASET}'", exc)) from exc
+    data = np.empty(rows, dtype=dataset.dtype)
     try:
         for start in range(0, len(data), READ_SLICE_ROWS):
             stop = min(start + READ_SLICE_ROWS, len(data))
@@ -159,6 +164,24 @@ def _read_file(path: Path, f: h5py.File) -> tuple[npt.NDArray[np.void], dict[str
     except (OSError, RuntimeError, KeyError, TypeError) as exc:
         raise _DamagedError(_corrupt("the root attributes", exc)) from exc
     return data, attrs, dataset.fletcher32
+
+
+def _rows_on_disk(dataset: h5py.Dataset) -> int:
+    # A recording cut short by a failed write (a full disk) may have grown its table
+    # before the chunk's data reached the disk: those rows were never written and read
+    # back as zeros. Only a file not closed by the recorder can be in that state.
+    rows = int(dataset.shape[0])
+    chunk = dataset.chunks[0] if dataset.chunks else 0
+    if not chunk or not rows:
+        return rows
+    allocated = int(dataset.id.get_num_chunks())
+    covered = min(rows, allocated * chunk)
+    if covered < rows and (
+        allocated == 0
+        or dataset.id.get_chunk_info_by_coord(((allocated - 1) * chunk,)).byte_offset is not None
+    ):
+        return covered
+    return rows
 
 
 def _corrupt(where: str, exc: BaseException, checksum: bool = False) -> str:

@@ -7,12 +7,18 @@ full filesystem under a running daemon (item 6).
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 import h5py
 import pytest
@@ -165,3 +171,128 @@ def test_report_out_where_nothing_can_be_written_exits_2(daemon_recording: Path,
     assert done.returncode == 2, done.stderr
     assert out in done.stderr and "--out" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+# -- item 6: a full disk while recording -------------------------------------------------
+
+
+@contextmanager
+def _tmpfs(directory: Path, options: str) -> Iterator[Path]:
+    """A real tmpfs mounted on ``directory`` for the test (skips where mount is refused)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(directory)],
+        capture_output=True,
+        text=True,
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here (needs root): {mounted.stderr.strip()}")
+    try:
+        yield directory
+    finally:
+        if subprocess.run(["umount", str(directory)], capture_output=True).returncode != 0:
+            subprocess.run(["umount", "-l", str(directory)], capture_output=True)
+
+
+def _events(stderr: str) -> list[dict[str, Any]]:
+    out = []
+    for line in stderr.splitlines():
+        with contextlib.suppress(ValueError):
+            event = json.loads(line)
+            if isinstance(event, dict):
+                out.append(event)
+    return out
+
+
+def _amplifier_log(path: Path) -> list[list[str]]:
+    return [line.split() for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def test_full_disk_while_recording_is_loud_and_never_costs_the_stop(tmp_path: Path) -> None:
+    applied = tmp_path / "amplifier.log"
+    with _tmpfs(tmp_path / "tiny", "size=400k") as tiny:
+        record = tiny / "run.h5"
+        env = {**_env(), "SEATCTL_SIM_APPLIED_LOG": str(applied)}
+        done = subprocess.run(
+            [*_seatctl(), "run", "--backend", "sim", "--duration", "4", "--record", str(record),
+             "--json"],
+            capture_output=True, text=True, env=env, timeout=300,
+        )  # fmt: skip
+        print(f"\nexit {done.returncode}; stderr tail:\n{done.stderr[-1500:]}")
+        # No segfault, no traceback: the distinct exit status of a failed recording ...
+        assert done.returncode == 1, done.stderr
+        assert "Traceback" not in done.stderr
+        # ... with the whole summary, the seat stopped safely.
+        summary = json.loads(done.stdout)
+        assert summary["stopped_by"] == "duration"
+        assert summary["ticks"] == 4000
+        assert summary["final_current_a"] == 0.0
+        assert summary["amplifier_enabled_at_exit"] is False
+        assert summary["recording_failed"] is True
+        assert "No space left on device" in summary["record_error"]
+        rows = summary["record_rows_written"]
+        assert 0 < rows < 4000
+        # Logged at once, while the loop still ran, with what is on disk.
+        events = _events(done.stderr)
+        failed = [e for e in events if e.get("event", "").startswith("recording failed;")]
+        assert len(failed) == 1 and failed[0]["rows_on_disk"] == rows
+        closed = next(e for e in events if e.get("event") == "recording failed")
+        assert closed["rows_lost"] == 4000 - rows
+        lag_s = (
+            datetime.fromisoformat(closed["timestamp"])
+            - datetime.fromisoformat(failed[0]["timestamp"])
+        ).total_seconds()
+        assert lag_s > 0.5, "the failure was only reported at the end"
+        # The sim amplifier itself saw the safe stop.
+        last = _amplifier_log(applied)[-1]
+        assert last[1] == "safe" and last[3] == "0"
+        # What reached the disk reads back: a clean prefix of the run.
+        read = _seatctl_run("report", str(record), "--out", str(tmp_path / "report"), "--json")
+        assert read.returncode == 0, read.stderr
+        report = json.loads(read.stdout)
+        assert report["rows"] == rows and report["complete"] is False
+
+
+# -- item 9: --record where nothing can be recorded --------------------------------------
+
+
+def _refused_before_energising(tmp_path: Path, record: str, *words: str) -> None:
+    applied = tmp_path / "amplifier.log"
+    env = {**_env(), "SEATCTL_SIM_APPLIED_LOG": str(applied)}
+    done = subprocess.run(
+        [*_seatctl(), "run", "--backend", "sim", "--duration", "1", "--record", record],
+        capture_output=True, text=True, env=env, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert record in done.stderr and "--record" in done.stderr
+    assert "Traceback" not in done.stderr
+    for word in words:
+        assert word in done.stderr, done.stderr
+    assert not any(line[1] == "enable" for line in _amplifier_log(applied))
+
+
+@pytest.mark.parametrize(
+    ("target", "words"),
+    [
+        ("/dev/null", ("device",)),
+        ("/proc/seatctl-run.h5", ("pseudo-filesystem", "proc")),
+        ("/proc/self/status", ("pseudo-filesystem",)),
+        ("/sys/kernel/seatctl-run.h5", ("pseudo-filesystem", "sysfs")),
+        ("DIRECTORY", ("directory",)),
+        ("MISSING/run.h5", ("does not exist",)),
+    ],
+    ids=["dev-null", "proc", "proc-file", "sys", "directory", "missing-folder"],
+)
+def test_record_where_nothing_can_be_recorded_exits_2_before_energising(
+    tmp_path: Path, target: str, words: tuple[str, ...]
+) -> None:
+    if target == "DIRECTORY":
+        target = str(tmp_path)
+    elif target.startswith("MISSING"):
+        target = str(tmp_path / "missing" / "run.h5")
+    _refused_before_energising(tmp_path, target, *words)
+
+
+def test_record_into_a_read_only_filesystem_exits_2_before_energising(tmp_path: Path) -> None:
+    with _tmpfs(tmp_path / "ro", "ro,size=100k") as folder:
+        _refused_before_energising(tmp_path, str(folder / "run.h5"), "Read-only file system")

@@ -25,14 +25,6 @@ from seatctl.runtime.recorder import Recorder, config_attrs, read_recording
 CHANNELS = ("t", "acc_seat", "i_cmd")
 
 
-def _slowed(write: Any, delay_s: float) -> Any:
-    def slow(block: Any) -> None:
-        time.sleep(delay_s)
-        write(block)
-
-    return slow
-
-
 def _rows(n: int) -> np.ndarray:
     k = np.arange(n, dtype=np.float64)
     return np.column_stack([k * 1e-3, np.sin(k), k % 7])
@@ -111,12 +103,16 @@ def test_block_size_defaults_to_half_the_flush_interval(tmp_path: Path) -> None:
     assert read_recording(tmp_path / "r.h5").period_s == 0.001
 
 
-def test_a_writer_that_falls_behind_costs_blocks_not_loop_time(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    rec = Recorder(tmp_path / "slow.h5", CHANNELS, {"period_s": 0.001}, block_ticks=10, buffers=2)
-    original = rec._write
-    monkeypatch.setattr(rec, "_write", _slowed(original, 0.2))
+def test_a_writer_that_falls_behind_costs_blocks_not_loop_time(tmp_path: Path) -> None:
+    rec = Recorder(
+        tmp_path / "slow.h5",
+        CHANNELS,
+        {"period_s": 0.001},
+        block_ticks=10,
+        buffers=2,
+        write_delay_s=0.2,
+    )
+    rec.wait_ready()
     row = np.ones(len(CHANNELS))
     start = time.perf_counter()
     for _ in range(205):  # 20.5 blocks into a pool of 2 while each write takes 0.2 s
@@ -230,9 +226,7 @@ def test_kill_9_leaves_a_readable_file_missing_at_most_the_last_second(tmp_path:
         assert f["data"].shape == (rows,)
 
 
-def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(tmp_path: Path) -> None:
     rec = Recorder(
         tmp_path / "v.h5",
         ["a"],
@@ -240,9 +234,8 @@ def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(
         block_ticks=10,
         buffers=2,
         drop_when_behind=False,
+        write_delay_s=0.01,
     )
-    original = rec._write
-    monkeypatch.setattr(rec, "_write", _slowed(original, 0.01))
     for k in range(100):
         rec.append(np.array([float(k)]))
     stats = rec.close()

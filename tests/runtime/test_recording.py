@@ -46,12 +46,15 @@ rec = Recorder(sys.argv[1], ["t", "acc_seat", "fresh"], {"period_s": 0.001}, blo
 for k in range(5000):
     rec.append(np.array([k * 1e-3, 0.0, 1.0]))
 time.sleep(1.5)  # the writer has flushed every handed-off block
+# Both processes killed at once, as systemd's final SIGKILL to the service's cgroup.
+os.kill(rec._proc.pid, 9)
 os.kill(os.getpid(), 9)
 """
 
 
 def _write_killed(path: Path) -> Path:
-    # A writer killed by SIGKILL: the file keeps HDF5's "open for writing" mark.
+    # Daemon and recorder process killed by SIGKILL: the file keeps HDF5's "open for
+    # writing" mark.
     subprocess.run([sys.executable, "-c", _KILLED, str(path)], check=False, timeout=120)
     deadline = time.monotonic() + 20.0
     while not path.exists() and time.monotonic() < deadline:
