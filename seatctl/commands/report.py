@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from seatctl.commands.common import print_json, print_table
 from seatctl.errors import InputFileError, UsageError
+from seatctl.runtime.handoff_timing import NEAR_TICKS, HandoffTiming, handoff_timing
 
 #: Channels a recording must have to be reported on (a daemon recording has them all).
 REQUIRED_CHANNELS: tuple[str, ...] = (
@@ -82,6 +83,9 @@ class RunReport:
         The summary keys of the recorded config, as text.
     note
         Why metrics are missing, when they are.
+    handoff
+        Wake-up and compute time aligned to the recorder's hand-offs (None when the
+        recording does not say its block size).
     """
 
     recording: Path
@@ -96,6 +100,7 @@ class RunReport:
     stale_ticks: int
     config: dict[str, str] = field(default_factory=dict)
     note: str = ""
+    handoff: HandoffTiming | None = None
 
 
 def register(sub: Any) -> None:
@@ -136,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
                 "stale_ticks": report.stale_ticks,
                 "config": report.config,
                 "note": report.note,
+                "handoff": report.handoff.to_dict() if report.handoff else None,
             }
         )
         print_json(payload)
@@ -144,6 +150,8 @@ def run(args: argparse.Namespace) -> int:
             print_table({k: report.metrics[k] for k in _metric_keys()}, f"{report.recording}:")
         else:
             print(f"{report.recording}: {report.note}")
+        if report.handoff is not None:
+            print("\n".join(_handoff_lines(report.handoff)))
         print(f"wrote {report.markdown}")
         for path in report.plots:
             print(f"wrote {path}")
@@ -229,9 +237,12 @@ def write_report(recording: Path, out_dir: Path) -> RunReport:
     summary = {key: str(_recorded(rec.attrs, config, key, "")) for key in SUMMARY_KEYS}
     summary = {k: v for k, v in summary.items() if v != ""}
 
+    handoff = _handoff(rec)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         plots = _figures(rec, samples, fs_hz, out_dir, summary)
+        if handoff is not None:
+            plots.append(_handoff_figure(out_dir / "handoff.png", handoff, rec.period_s))
     except OSError as exc:
         raise _unwritable(out_dir, exc) from exc
     report = RunReport(
@@ -247,6 +258,7 @@ def write_report(recording: Path, out_dir: Path) -> RunReport:
         stale_ticks=int(np.count_nonzero(rec.channels["fresh"] == 0.0)),
         config=summary,
         note=note,
+        handoff=handoff,
     )
     try:
         report.markdown.write_text(_markdown(report, rec.attrs, skip_s), encoding="utf-8")
@@ -287,6 +299,74 @@ def _recorded_seconds(
     if value < 0:
         raise InputFileError(str(recording), f"recorded '{key}' is {value!r} (allowed: >= 0 s)")
     return float(value)
+
+
+def _handoff(rec: Any) -> HandoffTiming | None:
+    block_ticks = rec.attrs.get("block_ticks")
+    if isinstance(block_ticks, bool) or not isinstance(block_ticks, int) or block_ticks < 1:
+        return None
+    return handoff_timing(
+        rec.tick,
+        rec.channels["wake_latency_s"],
+        rec.channels["compute_s"],
+        block_ticks,
+        rec.period_s,
+    )
+
+
+def _handoff_lines(h: HandoffTiming) -> list[str]:
+    """The aligned table: one line per offset, then the typical tick and late wake-ups."""
+    us = 1e6
+    lines = [
+        f"timing around the recorder's {h.handoffs} hand-offs (every {h.block_ticks} ticks; "
+        "offset 0 = the tick that handed a block off):",
+        "  offset  wake median  wake mean  wake p99  compute median  compute mean  [us]",
+    ]
+    for i, offset in enumerate(h.offsets):
+        lines.append(
+            f"  {offset:+6d}  {h.wake_median_s[i] * us:11.1f}  {h.wake_mean_s[i] * us:9.1f}"
+            f"  {h.wake_p99_s[i] * us:8.1f}  {h.compute_median_s[i] * us:14.1f}"
+            f"  {h.compute_mean_s[i] * us:12.1f}"
+        )
+    lines.append(
+        f"   every  {h.typical_wake_median_s * us:11.1f}  {h.typical_wake_mean_s * us:9.1f}"
+        f"  {'':8}  {h.typical_compute_median_s * us:14.1f}  {h.typical_compute_mean_s * us:12.1f}"
+    )
+    share = h.late_near_handoff / h.late_wakeups if h.late_wakeups else 0.0
+    lines.append(
+        f"  late wake-ups (> 1 period): {h.late_wakeups}, of them {h.late_near_handoff} "
+        f"({share:.1%}) within {NEAR_TICKS} ticks after a hand-off "
+        f"({h.near_fraction_by_chance:.1%} by chance)"
+    )
+    return lines
+
+
+def _handoff_figure(path: Path, h: HandoffTiming, period_s: float) -> Path:
+    """Mean and median wake-up latency and compute time against the hand-off offset."""
+    from seatctl.plots import plt  # pyplot with the Agg backend already selected
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    x = np.array(h.offsets)
+    panels = (
+        ("wake-up latency", h.wake_mean_s, h.wake_median_s, h.typical_wake_mean_s),
+        ("compute (read to write)", h.compute_mean_s, h.compute_median_s, h.typical_compute_mean_s),
+    )
+    for ax, (what, mean, median, typical) in zip(axes, panels, strict=True):
+        ax.bar(x, np.array(mean) * 1e6, color="tab:blue", alpha=0.6, label="mean")
+        ax.plot(x, np.array(median) * 1e6, "o-", color="tab:orange", label="median")
+        ax.axhline(typical * 1e6, color="tab:green", ls="--", lw=1.0, label="mean, every tick")
+        ax.axvline(0.5, color="tab:red", lw=1.0, ls=":", label="hand-off")
+        ax.set_xlabel(f"tick relative to a hand-off (every {h.block_ticks} ticks)")
+        ax.set_ylabel(f"{what} [µs]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(
+        f"loop timing aligned to {h.handoffs} recorder hand-offs (period {period_s * 1e3:g} ms)"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _timing(channels: Mapping[str, NDArray[np.float64]]) -> dict[str, float]:
@@ -417,6 +497,11 @@ def _markdown(report: RunReport, attrs: Mapping[str, Any], skip_s: float) -> str
         "",
         f"Overruns: {t['overruns']} ticks, {t['missed_slots']} slots skipped.",
         "",
+        *(
+            ["## Recorder hand-offs", "", "```", *_handoff_lines(report.handoff), "```", ""]
+            if report.handoff is not None
+            else []
+        ),
         "## Watchdog",
         "",
         f"- latched {report.latch_episodes} times, {report.latched_ticks} ticks at 0 A",

@@ -54,7 +54,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -62,8 +62,17 @@ import numpy.typing as npt
 from seatctl import __version__
 from seatctl.config import Config, flatten, to_dict
 from seatctl.errors import InputFileError
-from seatctl.runtime.recorder_ring import CONSUMED, PUBLISHED, ROWS_WRITTEN, WRITER_DROPPED, Ring
-from seatctl.runtime.recording import TICK_FIELD, Recording, read_recording
+from seatctl.runtime.recorder_ring import (
+    CONSUMED,
+    PUBLISHED,
+    ROWS_WRITTEN,
+    TICK_FIELD,
+    WRITER_DROPPED,
+    Ring,
+)
+
+if TYPE_CHECKING:
+    from seatctl.runtime.recording import Recording, read_recording
 
 __all__ = [
     "Recorder",
@@ -136,6 +145,16 @@ def _attr_value(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def __getattr__(name: str) -> Any:
+    # The reader is re-exported for callers that know it from here, but imported only
+    # when asked for: the daemon itself never needs h5py (~0.2 s of its start-up).
+    if name in ("Recording", "read_recording"):
+        from seatctl.runtime import recording
+
+        return getattr(recording, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _filesystem_type(directory: Path) -> str:

@@ -38,14 +38,13 @@ import numpy as np
 
 from seatctl.runtime.recorder_ring import (
     CONSUMED,
+    DATASET,
     PUBLISHED,
     ROWS_WRITTEN,
+    TICK_FIELD,
     WRITER_DROPPED,
     Ring,
 )
-
-DATASET = "data"
-TICK_FIELD = "tick"
 
 #: Signals this process ignores: it ends when the daemon closes the recording or dies
 #: (end of file on stdin), never on its own, so no signal to the daemon's terminal or

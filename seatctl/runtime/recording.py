@@ -23,11 +23,10 @@ import numpy.typing as npt
 
 from seatctl.errors import InputFileError
 from seatctl.runtime.hdf5_open import is_checksum_error, open_for_reading
+from seatctl.runtime.recorder_ring import DATASET, TICK_FIELD
 
 __all__ = ["DATASET", "TICK_FIELD", "Recording", "read_recording"]
 
-DATASET = "data"
-TICK_FIELD = "tick"
 #: Rows per read: small enough that a signal is served within milliseconds.
 READ_SLICE_ROWS = 65536
 #: A file still marked open for writing may be closing right now (the recorder process

@@ -9,7 +9,10 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -250,3 +253,68 @@ def test_stats_before_close_count_appends(tmp_path: Path) -> None:
     assert stats.ticks == 1 and stats.rows_written == 0
     rec.close()
     assert os.path.getsize(tmp_path / "r.h5") > 0
+
+
+@contextmanager
+def _tiny_tmpfs(directory: Path, size: str) -> Iterator[Path]:
+    directory.mkdir()
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(directory)],
+        capture_output=True,
+        text=True,
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here (needs root): {mounted.stderr.strip()}")
+    try:
+        yield directory
+    finally:
+        if subprocess.run(["umount", str(directory)], capture_output=True).returncode != 0:
+            subprocess.run(["umount", "-l", str(directory)], capture_output=True)
+
+
+def test_a_full_disk_is_reported_in_the_stats_not_raised(tmp_path: Path) -> None:
+    with _tiny_tmpfs(tmp_path / "tiny", "200k") as tiny:
+        path = tiny / "full.h5"
+        rec = Recorder(path, CHANNELS, {"period_s": 0.001}, drop_when_behind=False)
+        row = np.zeros(len(CHANNELS))
+        for k in range(20000):  # 640 kB of rows into 200 kB
+            row[:] = (k * 1e-3, 0.5, 1.0)
+            rec.append(row)
+        stats = rec.close()  # must not raise
+        assert stats.failed and "No space left on device" in stats.writer_error
+        assert 0 < stats.rows_written < 20000
+        assert stats.dropped_blocks > 0
+        # What reached the disk is a clean prefix.
+        recording = read_recording(path)
+        assert len(recording) == stats.rows_written
+        np.testing.assert_array_equal(recording.tick, np.arange(stats.rows_written))
+
+
+def test_a_dead_recorder_process_costs_the_recording_not_the_loop(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path / "r.h5", CHANNELS, {"period_s": 0.001}, block_ticks=10, buffers=2)
+    rec.wait_ready()
+    row = np.zeros(len(CHANNELS))
+    for _ in range(100):
+        rec.append(row)
+    os.kill(rec._proc.pid, signal.SIGKILL)
+    rec._proc.wait()
+    start = time.perf_counter()
+    for _ in range(1000):  # the ring fills; appending goes on, dropping blocks
+        rec.append(row)
+    appending_s = time.perf_counter() - start
+    stats = rec.close()
+    print(f"\n1000 appends after the writer died: {appending_s * 1e3:.2f} ms")
+    assert stats.failed and "signal 9" in stats.writer_error
+    assert stats.dropped_blocks > 0
+    assert appending_s < 5.0  # never waited for the dead process
+
+
+def test_the_loop_process_runs_no_recorder_thread(tmp_path: Path) -> None:
+    before = threading.active_count()
+    with Recorder(tmp_path / "r.h5", CHANNELS, {"period_s": 0.001}) as rec:
+        rec.wait_ready()
+        for _ in range(600):
+            rec.append(np.zeros(len(CHANNELS)))
+        # h5py runs in the recorder process: nothing here can take the loop's GIL.
+        assert threading.active_count() == before
+        assert rec._proc.pid != os.getpid()
