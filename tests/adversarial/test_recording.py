@@ -250,7 +250,8 @@ def test_full_disk_while_recording_is_loud_and_never_costs_the_stop(tmp_path: Pa
         read = _seatctl_run("report", str(record), "--out", str(tmp_path / "report"), "--json")
         assert read.returncode == 0, read.stderr
         report = json.loads(read.stdout)
-        assert report["rows"] == rows and report["complete"] is False
+        # At least the rows flushed before the failure (a failed flush may land partly).
+        assert report["rows"] >= rows and report["complete"] is False
 
 
 # -- item 9: --record where nothing can be recorded --------------------------------------

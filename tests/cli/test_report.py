@@ -158,7 +158,7 @@ def test_report_writes_markdown_and_figures_with_the_daemons_figures(
     assert payload["latch_episodes"] == 0
 
     names = sorted(Path(p).name for p in payload["plots"])
-    assert names == ["spectrum.png", "time.png", "timing.png"]
+    assert names == ["handoff.png", "spectrum.png", "time.png", "timing.png"]
     for name in names:
         assert (out / name).read_bytes()[:8] == PNG_SIGNATURE
     text = (out / "report.md").read_text()

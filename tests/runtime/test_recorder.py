@@ -284,10 +284,11 @@ def test_a_full_disk_is_reported_in_the_stats_not_raised(tmp_path: Path) -> None
         assert stats.failed and "No space left on device" in stats.writer_error
         assert 0 < stats.rows_written < 20000
         assert stats.dropped_blocks > 0
-        # What reached the disk is a clean prefix.
+        # What reached the disk is a clean prefix, at least the rows flushed before the
+        # failure (the failed flush itself may have landed in part).
         recording = read_recording(path)
-        assert len(recording) == stats.rows_written
-        np.testing.assert_array_equal(recording.tick, np.arange(stats.rows_written))
+        assert len(recording) >= stats.rows_written
+        np.testing.assert_array_equal(recording.tick, np.arange(len(recording)))
 
 
 def test_a_dead_recorder_process_costs_the_recording_not_the_loop(tmp_path: Path) -> None:
