@@ -234,8 +234,8 @@ class ControlDaemon:
         """
         rt = self.config.runtime
         self.refused = apply_realtime(rt.rt_priority, rt.cpu, rt.lock_memory, self.log)
-        # The recorder's writer thread shares the GIL: hand it back within half a tick
-        # instead of CPython's default 5 ms, or a wake-up can wait for the writer.
+        # A backend's helper thread shares the GIL (the recorder has its own process):
+        # hand it back within half a tick instead of CPython's default 5 ms.
         previous_switch = sys.getswitchinterval()
         sys.setswitchinterval(min(previous_switch, rt.period_s / 2))
         try:
