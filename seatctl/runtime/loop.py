@@ -540,6 +540,7 @@ def run_daemon(
             # On the virtual clock the loop outruns any disk: wait for it.
             drop_when_behind=config.runtime.clock != "virtual",
             log=get_logger("seatctl.recorder"),
+            avoid_cpu=config.runtime.cpu,
         )
     try:
         if backend is None:

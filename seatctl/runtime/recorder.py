@@ -295,6 +295,9 @@ class Recorder:
         itself, when it happens).
     write_delay_s
         Fault drill for tests: the recorder process sleeps this long before each block.
+    avoid_cpu
+        The loop's CPU (``runtime.cpu``): the recorder process runs on the others, when
+        there are others; -1 leaves it anywhere.
     """
 
     def __init__(
@@ -310,6 +313,7 @@ class Recorder:
         drop_when_behind: bool = True,
         log: Any = None,
         write_delay_s: float = 0.0,
+        avoid_cpu: int = -1,
     ) -> None:
         names = list(channels)
         bad = [n for n in names if not _NAME.match(n) or n == TICK_FIELD]
@@ -383,6 +387,7 @@ class Recorder:
             # put its work at the same place of every block, where the loop sees it.
             "poll_s": min(0.05, flush_interval_s / 10.0),
             "write_delay_s": float(write_delay_s),
+            "avoid_cpu": int(avoid_cpu),
         }
         try:
             self._proc = _start_writer(self._ring.fd)

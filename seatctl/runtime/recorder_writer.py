@@ -242,6 +242,16 @@ def describe_error(exc: BaseException) -> str:
 _KEEP_ALIVE: list[object] = []
 
 
+def _keep_off_cpu(cpu: int) -> None:
+    # The loop owns its CPU; the writer takes the rest, if there is any rest.
+    if cpu < 0 or not hasattr(os, "sched_getaffinity"):
+        return
+    others = os.sched_getaffinity(0) - {cpu}
+    if others:
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(0, others)
+
+
 def _ignore_signals() -> None:
     for name in _IGNORED_SIGNALS:
         sig = getattr(signal, name, None)
@@ -258,6 +268,7 @@ def serve(fd: int, log: Any) -> None:
     if not lines:
         return
     spec = json.loads(lines.pop(0))
+    _keep_off_cpu(int(spec.get("avoid_cpu", -1)))
     dtype = np.dtype([(TICK_FIELD, "<i8")] + [(name, "<f8") for name in spec["channels"]])
     ring = Ring.attach(fd, int(spec["buffers"]), int(spec["block_ticks"]), dtype)
     writer = _Writer(spec, ring, log)

@@ -319,3 +319,12 @@ def test_the_loop_process_runs_no_recorder_thread(tmp_path: Path) -> None:
         # h5py runs in the recorder process: nothing here can take the loop's GIL.
         assert threading.active_count() == before
         assert rec._proc.pid != os.getpid()
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
+def test_the_recorder_process_keeps_off_the_loops_cpu(tmp_path: Path) -> None:
+    loop_cpu = min(os.sched_getaffinity(0))
+    with Recorder(tmp_path / "r.h5", CHANNELS, {"period_s": 0.001}, avoid_cpu=loop_cpu) as rec:
+        rec.wait_ready()
+        allowed = os.sched_getaffinity(rec._proc.pid)
+    assert loop_cpu not in allowed and allowed
