@@ -90,6 +90,17 @@ def test_truncated_recording_is_refused_within_seconds(
     _refused(done, path, "truncated")
 
 
+def _wait_until_open(child: subprocess.Popen[str], path: Path, timeout_s: float) -> bool:
+    fd_dir = Path(f"/proc/{child.pid}/fd")
+    deadline = time.monotonic() + timeout_s
+    while child.poll() is None and time.monotonic() < deadline:
+        with contextlib.suppress(OSError):
+            if any(os.readlink(fd) == str(path) for fd in fd_dir.iterdir()):
+                return True
+        time.sleep(0.005)
+    return False
+
+
 def test_ctrl_c_while_reading_a_damaged_recording_is_served(
     daemon_recording: Path, tmp_path: Path
 ) -> None:
@@ -102,17 +113,24 @@ def test_ctrl_c_while_reading_a_damaged_recording_is_served(
         env=_env(),
     )
     try:
-        time.sleep(1.5)  # imports done, in the middle of reading the file (if still alive)
+        # SIGINT a second after the child opened the file (deep in reading it, before the
+        # fix), unless it is done by then.
+        opened = _wait_until_open(child, path, timeout_s=120.0)
+        time.sleep(1.0)
         sent = time.monotonic()
         child.send_signal(signal.SIGINT)
-        child.communicate(timeout=REFUSE_WITHIN_S)
-        print(f"\nexit {child.returncode} {time.monotonic() - sent:.2f} s after SIGINT")
+        _, err = child.communicate(timeout=REFUSE_WITHIN_S)
+        print(
+            f"\nfile open: {opened}; exit {child.returncode} "
+            f"{time.monotonic() - sent:.2f} s after SIGINT"
+        )
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
     # Either it had already refused the file (2) or the interrupt ended it (130).
-    assert child.returncode in (2, 130)
+    assert child.returncode in (2, 130), err
+    assert "Traceback" not in err
 
 
 # -- item 8: corrupted data -----------------------------------------------------------
