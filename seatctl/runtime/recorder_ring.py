@@ -15,10 +15,12 @@ the same pages):
 Block ``n`` (counting hand-offs) lives in slot ``n % buffers``. The loop fills slot
 ``PUBLISHED % buffers``; it may publish a block only while the writer has a slot left
 for the next one, so the writer never reads a slot being filled. Each counter is one
-aligned 8-byte store, and the writer reads a block only after reading ``PUBLISHED``
-past it, so no lock is needed (x86-64 and AArch64 keep aligned 8-byte stores whole;
-the rows are stored before the counter that publishes them, and the next hand-off is
-at least a block of ticks later).
+aligned 8-byte store (never torn), and the writer reads a block only after reading
+``PUBLISHED`` past it, so no lock is needed: on x86-64 stores become visible in program
+order, so the rows are there before the counter that publishes them. A weakly ordered
+CPU (AArch64) gives no such promise without a barrier; there the last rows of a block
+could in principle be read a moment early. That would cost recorded values, never the
+loop or the seat.
 """
 
 from __future__ import annotations
