@@ -9,7 +9,10 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -23,14 +26,6 @@ from seatctl.errors import InputFileError
 from seatctl.runtime.recorder import Recorder, config_attrs, read_recording
 
 CHANNELS = ("t", "acc_seat", "i_cmd")
-
-
-def _slowed(write: Any, delay_s: float) -> Any:
-    def slow(block: Any) -> None:
-        time.sleep(delay_s)
-        write(block)
-
-    return slow
 
 
 def _rows(n: int) -> np.ndarray:
@@ -111,12 +106,16 @@ def test_block_size_defaults_to_half_the_flush_interval(tmp_path: Path) -> None:
     assert read_recording(tmp_path / "r.h5").period_s == 0.001
 
 
-def test_a_writer_that_falls_behind_costs_blocks_not_loop_time(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    rec = Recorder(tmp_path / "slow.h5", CHANNELS, {"period_s": 0.001}, block_ticks=10, buffers=2)
-    original = rec._write
-    monkeypatch.setattr(rec, "_write", _slowed(original, 0.2))
+def test_a_writer_that_falls_behind_costs_blocks_not_loop_time(tmp_path: Path) -> None:
+    rec = Recorder(
+        tmp_path / "slow.h5",
+        CHANNELS,
+        {"period_s": 0.001},
+        block_ticks=10,
+        buffers=2,
+        write_delay_s=0.2,
+    )
+    rec.wait_ready()
     row = np.ones(len(CHANNELS))
     start = time.perf_counter()
     for _ in range(205):  # 20.5 blocks into a pool of 2 while each write takes 0.2 s
@@ -230,9 +229,7 @@ def test_kill_9_leaves_a_readable_file_missing_at_most_the_last_second(tmp_path:
         assert f["data"].shape == (rows,)
 
 
-def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(tmp_path: Path) -> None:
     rec = Recorder(
         tmp_path / "v.h5",
         ["a"],
@@ -240,9 +237,8 @@ def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(
         block_ticks=10,
         buffers=2,
         drop_when_behind=False,
+        write_delay_s=0.01,
     )
-    original = rec._write
-    monkeypatch.setattr(rec, "_write", _slowed(original, 0.01))
     for k in range(100):
         rec.append(np.array([float(k)]))
     stats = rec.close()
@@ -257,3 +253,78 @@ def test_stats_before_close_count_appends(tmp_path: Path) -> None:
     assert stats.ticks == 1 and stats.rows_written == 0
     rec.close()
     assert os.path.getsize(tmp_path / "r.h5") > 0
+
+
+@contextmanager
+def _tiny_tmpfs(directory: Path, size: str) -> Iterator[Path]:
+    directory.mkdir()
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(directory)],
+        capture_output=True,
+        text=True,
+    )
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here (needs root): {mounted.stderr.strip()}")
+    try:
+        yield directory
+    finally:
+        if subprocess.run(["umount", str(directory)], capture_output=True).returncode != 0:
+            subprocess.run(["umount", "-l", str(directory)], capture_output=True)
+
+
+def test_a_full_disk_is_reported_in_the_stats_not_raised(tmp_path: Path) -> None:
+    with _tiny_tmpfs(tmp_path / "tiny", "200k") as tiny:
+        path = tiny / "full.h5"
+        rec = Recorder(path, CHANNELS, {"period_s": 0.001}, drop_when_behind=False)
+        row = np.zeros(len(CHANNELS))
+        for k in range(20000):  # 640 kB of rows into 200 kB
+            row[:] = (k * 1e-3, 0.5, 1.0)
+            rec.append(row)
+        stats = rec.close()  # must not raise
+        assert stats.failed and "No space left on device" in stats.writer_error
+        assert 0 < stats.rows_written < 20000
+        assert stats.dropped_blocks > 0
+        # What reached the disk is a clean prefix, at least the rows flushed before the
+        # failure (the failed flush itself may have landed in part).
+        recording = read_recording(path)
+        assert len(recording) >= stats.rows_written
+        np.testing.assert_array_equal(recording.tick, np.arange(len(recording)))
+
+
+def test_a_dead_recorder_process_costs_the_recording_not_the_loop(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path / "r.h5", CHANNELS, {"period_s": 0.001}, block_ticks=10, buffers=2)
+    rec.wait_ready()
+    row = np.zeros(len(CHANNELS))
+    for _ in range(100):
+        rec.append(row)
+    os.kill(rec._proc.pid, signal.SIGKILL)
+    rec._proc.wait()
+    start = time.perf_counter()
+    for _ in range(1000):  # the ring fills; appending goes on, dropping blocks
+        rec.append(row)
+    appending_s = time.perf_counter() - start
+    stats = rec.close()
+    print(f"\n1000 appends after the writer died: {appending_s * 1e3:.2f} ms")
+    assert stats.failed and "signal 9" in stats.writer_error
+    assert stats.dropped_blocks > 0
+    assert appending_s < 5.0  # never waited for the dead process
+
+
+def test_the_loop_process_runs_no_recorder_thread(tmp_path: Path) -> None:
+    before = threading.active_count()
+    with Recorder(tmp_path / "r.h5", CHANNELS, {"period_s": 0.001}) as rec:
+        rec.wait_ready()
+        for _ in range(600):
+            rec.append(np.zeros(len(CHANNELS)))
+        # h5py runs in the recorder process: nothing here can take the loop's GIL.
+        assert threading.active_count() == before
+        assert rec._proc.pid != os.getpid()
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
+def test_the_recorder_process_keeps_off_the_loops_cpu(tmp_path: Path) -> None:
+    loop_cpu = min(os.sched_getaffinity(0))
+    with Recorder(tmp_path / "r.h5", CHANNELS, {"period_s": 0.001}, avoid_cpu=loop_cpu) as rec:
+        rec.wait_ready()
+        allowed = os.sched_getaffinity(rec._proc.pid)
+    assert loop_cpu not in allowed and allowed
