@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.errors import UsageError
 from seatctl.keys import METRIC_KEYS
+
+if TYPE_CHECKING:
+    from seatctl.config import Config
+    from seatctl.runtime.loop import RunResult
 
 
 def register(sub: Any) -> None:
@@ -17,8 +22,9 @@ def register(sub: Any) -> None:
     p = sub.add_parser(
         "run",
         help="run the 1 kHz controller daemon",
-        description="Run the controller on a backend until --duration ends or SIGTERM/SIGINT "
-        "arrives, then stop safely (0 A, amplifier disabled) and print a summary.",
+        description="Run the controller on a backend until --duration ends or a signal "
+        "(SIGTERM, SIGINT, SIGHUP, ...) arrives, then stop safely (0 A, amplifier disabled) "
+        "and print a summary.",
     )
     add_config_options(p)
     p.add_argument(
@@ -63,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from hal import available_backends
     from seatctl.runtime.log import configure_logging
     from seatctl.runtime.loop import run_daemon
+    from seatctl.runtime.stop_signals import StopFlag, stop_on_signals
 
     config = config_from_args(args, _overrides(args))
     if config.backend.name not in available_backends():
@@ -81,7 +88,20 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration
     if duration is None and config.runtime.clock == "virtual":
         duration = config.excitation.duration_s  # a virtual run must end by itself
-    result = run_daemon(config, duration_s=duration, record=args.record)
+    stop = StopFlag()
+    # From here to the last line of the summary every terminating signal only asks for
+    # the safe stop: a second Ctrl-C (or an ssh hang-up) during the stop is recorded,
+    # and cannot cut the 0 A write, the recording's close or the summary short.
+    with stop_on_signals(stop, final=True):
+        result = run_daemon(
+            config, duration_s=duration, record=args.record, stop=stop, handle_signals=False
+        )
+        _print_result(args, config, result)
+        sys.stdout.flush()
+    return 0
+
+
+def _print_result(args: argparse.Namespace, config: Config, result: RunResult) -> None:
     payload: dict[str, Any] = dict(result.metrics)
     payload.update(
         {
@@ -106,7 +126,6 @@ def run(args: argparse.Namespace) -> int:
         print_json(payload)
     else:
         _print_summary(payload)
-    return 0
 
 
 def _print_summary(payload: dict[str, Any]) -> None:

@@ -9,14 +9,12 @@ safe stop (0 A, amplifier disabled) is done by the driver's own ``safe()`` in
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -46,6 +44,7 @@ from seatctl.runtime.metrics_buffer import MetricsBuffer
 from seatctl.runtime.realtime import apply_realtime, frozen_gc
 from seatctl.runtime.scheduler import Scheduler
 from seatctl.runtime.sdnotify import SdNotifier
+from seatctl.runtime.stop_signals import StopFlag, stop_on_signals
 from seatctl.runtime.tick import control_tick
 from seatctl.runtime.timing import TimingStats
 from seatctl.runtime.watchdog import (
@@ -102,36 +101,6 @@ class RunResult:
     first_tick_monotonic_s: float = math.nan
     #: From the creation of this process to the first control tick [s].
     startup_s: float = math.nan
-
-
-class StopFlag:
-    """Set by a signal handler or a test; the loop checks it once per tick."""
-
-    def __init__(self) -> None:
-        self.reason: str | None = None
-
-    def set(self, reason: str) -> None:
-        """Ask the loop to stop at the next tick."""
-        if self.reason is None:
-            self.reason = reason
-
-    def __bool__(self) -> bool:
-        return self.reason is not None
-
-
-@contextmanager
-def stop_on_signals(flag: StopFlag) -> Iterator[None]:
-    """Turn SIGTERM and SIGINT into a loop stop (the safe stop runs in the loop's finally)."""
-
-    def handler(signum: int, _frame: FrameType | None) -> None:
-        flag.set(signal.Signals(signum).name)
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
 
 
 def open_backend(config: Config, **options: Any) -> Backend:
@@ -498,11 +467,14 @@ def run_daemon(
     backend, clock
         Overrides for tests (default: the configured backend and clock).
     stop
-        External stop flag; SIGTERM/SIGINT also set it when ``handle_signals``.
+        External stop flag; every terminating signal also sets it when ``handle_signals``
+        (:mod:`seatctl.runtime.stop_signals`).
     tick_hook
         Called after every tick (fault injection in tests).
     handle_signals
-        Install SIGTERM/SIGINT handlers (only possible in the main thread).
+        Install the stop handlers while the daemon runs (only possible in the main
+        thread); a caller that prints a summary installs them itself, around the printing
+        too, and passes False.
 
     Returns
     -------
