@@ -98,7 +98,9 @@ metrics:
 
 watchdog:
   i_max_a: 2.0             # never above 2.0 A, enforced in code
-  stale_ticks: 5
+  stale_age_s: 0.005       # newest sample older than this on the host's clock -> 0 A
+  stall_periods: 10        # loop 10 periods behind its plan (kill -STOP, a suspended VM)
+                           # -> 0 A, queued samples dropped, law and filters restarted
   rearm_ticks: 20
   acc_limit_m_s2: 50.0
   rel_disp_limit_m: 0.075
@@ -114,7 +116,7 @@ runtime:
   lock_memory: false
   freeze_gc: true
   status_interval_s: 5.0
-  input_timeout_s: 0.005
+  input_timeout_s: 0.005   # input pacing: longest wait for one sample (never past stale)
 
 recorder:
   flush_interval_s: 0.5

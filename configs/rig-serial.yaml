@@ -17,9 +17,9 @@ backend:
 
 runtime:
   pacing: input                # the board's sensor frames pace the loop
-  input_timeout_s: 0.001       # one period: a missing sample is a stale tick, not a stall
+  input_timeout_s: 0.005       # wait for a late sample; a read never waits past stale_age_s
 
 watchdog:
   i_max_a: 2.0
-  stale_ticks: 4               # 4 timed-out reads of 1 ms (+ ~0.15 ms wake-up each) -> 0 A
-                               # within 5 ms of the last sample
+  stale_age_s: 0.005           # 0 A when the newest sample is 5 ms old (host clock): a
+                               # frame a fraction of a period late is not a missing one

@@ -30,6 +30,30 @@ class SensorPort(ABC):
         A sample is returned at most once: a port never hands out a stale sample twice.
         """
 
+    def discard_pending(self, limit: int = 100_000) -> int:
+        """Throw away every sample that has already arrived (after the host stalled).
+
+        Whatever queued while the host was not running (a socket's backlog, a CAN
+        receive queue, a serial buffer) describes a seat of the past. The default reads
+        without waiting until nothing is left, which works for every port; a driver with
+        a cheaper way may override it.
+
+        Parameters
+        ----------
+        limit
+            Most samples to read: a far end that floods faster than they can be read
+            cannot hold the caller here.
+
+        Returns
+        -------
+        int
+            Samples discarded.
+        """
+        discarded = 0
+        while discarded < limit and self.read(0.0) is not None:
+            discarded += 1
+        return discarded
+
 
 class CurrentPort(ABC):
     """Where current setpoints go (the amplifier driver)."""

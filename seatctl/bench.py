@@ -113,13 +113,13 @@ def controller_tick_time(
     perf = time.perf_counter
     cp, cs, rec = ctrl.params, ctrl.state, ctrl.record
     control_tick(
-        ep, est_state, cp, cs, wp, wd_state, True, False, 0.0, 0.0, 0.0, False, False, est, rec
+        ep, est_state, cp, cs, wp, wd_state, True, 0.0, False, 0.0, 0.0, 0.0, False, False, est, rec
     )
     for k in range(calls):
         a, b, c = float(samples[k, 0]), float(samples[k, 1]), float(samples[k, 2])
         start = perf()
         control_tick(
-            ep, est_state, cp, cs, wp, wd_state, True, False, a, b, c, False, False, est, rec
+            ep, est_state, cp, cs, wp, wd_state, True, 0.0, False, a, b, c, False, False, est, rec
         )
         times[k] = perf() - start
     return TickResult(

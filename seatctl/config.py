@@ -263,7 +263,12 @@ class WatchdogConfig:
     """Between controller and amplifier, in every mode (DESIGN.md 8)."""
 
     i_max_a: float = fld(2.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="never above 2.0 A")
-    stale_ticks: int = fld(5, lo=1, hi=1000)
+    stale_age_s: float = fld(
+        0.005, lo=1e-4, hi=1.0, doc="newest sample older than this (host clock) -> 0 A"
+    )
+    stall_periods: int = fld(
+        10, lo=2, hi=100000, doc="loop this many periods behind its plan -> 0 A, restart"
+    )
     rearm_ticks: int = fld(20, lo=1, hi=100000)
     acc_limit_m_s2: float = fld(50.0, lo=0.0, lo_open=True)
     rel_disp_limit_m: float = fld(0.075, lo=0.0, lo_open=True, doc="seat stroke, each way")

@@ -126,6 +126,7 @@ def _run(
             wp,
             wd_state,
             True,
+            0.0,
             ideal,
             meas[0],
             meas[1],

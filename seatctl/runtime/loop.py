@@ -45,7 +45,7 @@ from seatctl.runtime.realtime import apply_realtime, frozen_gc
 from seatctl.runtime.scheduler import Scheduler
 from seatctl.runtime.sdnotify import SdNotifier
 from seatctl.runtime.stop_signals import StopFlag, stop_on_signals
-from seatctl.runtime.tick import control_tick
+from seatctl.runtime.tick import control_tick, restart_after_stall
 from seatctl.runtime.timing import TimingStats
 from seatctl.runtime.watchdog import (
     is_latched,
@@ -144,6 +144,15 @@ class ControlDaemon:
         self.controller = Controller(config)
         self.est_params = estimator_params(config.estimator, period_s)
         self.est_state = new_estimator_state()
+        if config.watchdog.stale_age_s < 2.0 * period_s:
+            # Newest-sample ages reach a period between two samples on time: a shorter
+            # limit would trip on every frame a little late.
+            raise ConfigError(
+                "watchdog.stale_age_s",
+                f"{config.watchdog.stale_age_s} s is shorter than two periods "
+                f"(runtime.period_s = {period_s} s)",
+                f">= {2.0 * period_s}",
+            )
         self.wd_params = watchdog_params(config.watchdog)
         self.wd_state = new_watchdog_state()
         self.estimate = np.zeros(ESTIMATE_SIZE)
@@ -161,6 +170,10 @@ class ControlDaemon:
         self.last_current_a = 0.0
         self.activated_monotonic_s = math.nan
         self.first_tick_monotonic_s = math.nan
+        # On self.clock [ns]: the last write and the last sample of activation, where the
+        # loop's stall and sample-age accounting start.
+        self._last_write_ns = 0
+        self._last_sample_ns = 0
 
     def _warm_up(self) -> None:
         # The first call of a cached kernel loads its machine code (tens of ms); do it on
@@ -174,6 +187,7 @@ class ControlDaemon:
             self.wd_params,
             self.wd_state.copy(),
             True,
+            0.0,
             False,
             0.0,
             0.0,
@@ -182,6 +196,9 @@ class ControlDaemon:
             False,
             self.estimate.copy(),
             self.controller.record.copy(),
+        )
+        restart_after_stall(
+            cp, self.controller.state.copy(), self.est_state.copy(), self.wd_state.copy()
         )
         total_trips(self.wd_state)
         is_latched(self.wd_state)
@@ -236,7 +253,9 @@ class ControlDaemon:
                     self.est_state, sample.acc_seat, sample.acc_base, sample.rel_disp
                 )
                 seen += 1
+                self._last_sample_ns = self.clock.now_ns()
             current.write(0.0)
+            self._last_write_ns = self.clock.now_ns()
         if stop is not None and stop:
             return
         if seen < rest_ticks:
@@ -320,6 +339,7 @@ class ControlDaemon:
         sensors = backend.sensors
         current_port = backend.current
         scheduler = self.scheduler
+        now_ns = self.clock.now_ns
         perf = time.perf_counter
         timeout = self._read_timeout()
         ep, est_state = self.est_params, self.est_state
@@ -331,24 +351,59 @@ class ControlDaemon:
         buffer = self.metrics_buffer
         timing = self.timing
         period_s = self.config.runtime.period_s
+        period_ns = round(period_s * 1e9)
+        stall_ns = self.config.watchdog.stall_periods * period_ns
+        stale_ns = round(self.config.watchdog.stale_age_s * 1e9)
+        input_paced = self.input_paced
+        # Virtual time moves only when the scheduler sleeps: on the virtual clock every
+        # tick takes its slot, whatever the pacing.
+        clock_paced = not input_paced or self.is_virtual
+        # How long a read may wait for its packet: up to the timeout, but never past the
+        # moment the newest sample turns stale, so a missing stream trips on time.
+        bounded_wait = input_paced and not self.is_virtual
         nan = math.nan
         scheduler.start()
         tick = 0
         last_seq = -1
         last_compute_s = 0.0
+        end_ns = self._last_write_ns
+        fresh_ns = self._last_sample_ns
         while max_ticks is None or tick < max_ticks:
             if stop:
                 return stop.reason or "stop"
-            if self.input_paced:
-                wake_latency_s, missed = 0.0, 0
-            else:
+            if clock_paced:
                 timing_info = scheduler.wait()
                 wake_latency_s, missed = timing_info.wake_latency_s, timing_info.missed
+                # The sleep the loop meant to take: to its deadline, never above a period.
+                planned_ns = min(max(timing_info.deadline_ns - end_ns, 0), period_ns)
+            else:
+                wake_latency_s, missed, planned_ns = 0.0, 0, 0
+            start_ns = now_ns()
+            # How far behind its own plan the loop runs: a process stopped (kill -STOP, a
+            # suspended VM, a debugger) comes back here with samples of a seat long gone.
+            behind_ns = start_ns - end_ns - planned_ns
+            stalled = behind_ns > stall_ns
             t_read = perf()
-            sample = sensors.read(timeout)
-            if self.input_paced:
-                # Paced by the target: waiting for its packet is the period, not compute.
-                t_read = perf()
+            if stalled:
+                # Nothing read: the stall trip below covers what the loop missed, and the
+                # newest sample's age starts again from here (no second, stale trip).
+                sample = None
+                read_ns = fresh_ns = start_ns
+            else:
+                wait_s = timeout
+                if bounded_wait:
+                    left_s = (fresh_ns + stale_ns - start_ns) * 1e-9
+                    if 0.0 < left_s < wait_s:
+                        wait_s = left_s
+                sample = sensors.read(wait_s)
+                read_ns = now_ns()
+                # A read lasts as long as it may wait; beyond that the host was not running.
+                over_ns = read_ns - start_ns - round(wait_s * 1e9)
+                if over_ns > 0:
+                    behind_ns += over_ns
+                if input_paced:
+                    # Paced by the target: waiting for its packet is the period, not compute.
+                    t_read = perf()
             fresh = sample is not None
             amplifier_fault = False
             if sample is not None:
@@ -358,19 +413,21 @@ class ControlDaemon:
                     # implausible, and they never reach the estimator.
                     acc_seat = acc_base = rel_disp = nan
                 amplifier_fault = bool(sample.status & _AMPLIFIER_FAULT_BITS)
-                if self.input_paced and last_seq >= 0 and sample.seq > last_seq + 1:
-                    # Paced by the target, falling behind shows as samples it sent that we
-                    # never served.
-                    missed = sample.seq - last_seq - 1
+                if input_paced and last_seq >= 0:
+                    missed = _missed_by_sequence(
+                        sample.seq - last_seq, read_ns - fresh_ns, period_ns, timing
+                    )
                 last_seq = sample.seq
+                fresh_ns = read_ns
             else:
                 acc_seat = acc_base = rel_disp = nan
+            sample_age_s = (read_ns - fresh_ns) * 1e-9
             status = current_port.status()
             if status.thermal_fault or status.fault:
                 amplifier_fault = True
             # A loop that keeps computing for longer than a period is late every tick even
             # when the skip-ahead scheduler reports no missed slot on some of them.
-            overrun = missed > 0 or last_compute_s > period_s
+            overrun = not stalled and (missed > 0 or last_compute_s > period_s)
             current = control_tick(
                 ep,
                 est_state,
@@ -379,6 +436,7 @@ class ControlDaemon:
                 wp,
                 wd_state,
                 fresh,
+                sample_age_s,
                 False,
                 acc_seat,
                 acc_base,
@@ -388,14 +446,28 @@ class ControlDaemon:
                 est,
                 rec,
             )
+            if not stalled:
+                # Stopped between the read and here: the command is from an old sample.
+                behind_ns += now_ns() - read_ns
+                stalled = behind_ns > stall_ns
+            if stalled:
+                current = restart_after_stall(cp, ctrl_state, est_state, wd_state)
+                sensors.discard_pending()
+                skipped = scheduler.skip_to_now() if clock_paced else 0
+                timing.record_stall(behind_ns * 1e-9)
+                # Slots without a row, so that a recording's time axis stays whole.
+                missed = missed + skipped if clock_paced else behind_ns // period_ns
+                last_seq = -1  # the far end's numbers went on without us
+                fresh_ns = now_ns()  # the stall trip already covers the data it skipped
             latched = is_latched(wd_state)
             # After the tick: the command that carries a fresh trip already says so.
             backend.report_host_state(latched, total_trips(wd_state))
             current_port.write(current)
             compute_s = perf() - t_read
-            last_compute_s = compute_s
+            end_ns = now_ns()
+            last_compute_s = 0.0 if stalled else compute_s
             self.last_current_a = current
-            timing.record(wake_latency_s, compute_s, missed)
+            timing.record(wake_latency_s, compute_s, 0 if stalled else missed)
             if fresh:
                 buffer.append(acc_seat, acc_base, rel_disp, current)
             if recorder is not None:
@@ -441,6 +513,23 @@ class ControlDaemon:
             f"overruns={self.timing.overruns} trips={sum(trips.values())} "
             f"i={self.last_current_a:.2f}A"
         )
+
+
+def _missed_by_sequence(step: int, elapsed_ns: int, period_ns: int, timing: TimingStats) -> int:
+    """Samples the far end sent that the loop never served, from a sequence step.
+
+    Input pacing has no slot grid of its own: falling behind shows as sequence numbers
+    skipped. Only a step the time since the previous sample allows counts (one sample
+    per period, plus two for jitter); a larger one, or one backwards, is a far end that
+    started its count again or a forged number, and counts as a resync, never as
+    billions of missed slots.
+    """
+    if step == 1:
+        return 0
+    if 1 < step <= elapsed_ns // period_ns + 2:
+        return step - 1
+    timing.record_resync()
+    return 0
 
 
 def run_daemon(

@@ -168,3 +168,24 @@ class Scheduler:
             self.overruns += 1
             self.missed_total += missed
         return TickTiming(tick, deadline_ns, wake_ns, late_ns * 1e-9, missed)
+
+    def skip_to_now(self) -> int:
+        """Aim the next :meth:`wait` at the first deadline still ahead (after a stall).
+
+        A stall noticed after the wake-up (the process was stopped while computing)
+        leaves the next deadline in the past: without this the next wait would return at
+        once and report the stall a second time as an overrun. The skipped slots are
+        counted in the slot index, not as an overrun.
+
+        Returns
+        -------
+        int
+            Slots skipped.
+        """
+        now_ns = self._clock.now_ns()
+        if not self._started or now_ns < self._next_ns:
+            return 0
+        skipped = (now_ns - self._next_ns) // self._period_ns + 1
+        self._next_ns += skipped * self._period_ns
+        self._tick += skipped
+        return int(skipped)

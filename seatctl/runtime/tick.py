@@ -15,10 +15,12 @@ from seatctl.control.params import ControllerParams
 from seatctl.jit import kernel
 from seatctl.runtime.watchdog import (
     LAST_COMMAND,
+    REASON_STALL,
     WatchdogParams,
     is_latched,
     sample_in_range,
     watchdog_step,
+    watchdog_trip,
     watchdog_wants_reset,
 )
 
@@ -32,6 +34,7 @@ def control_tick(
     wp: WatchdogParams,
     wd_state: NDArray[np.float64],
     fresh: bool,
+    sample_age_s: float,
     ideal: bool,
     acc_seat: float,
     acc_base: float,
@@ -53,6 +56,9 @@ def control_tick(
         Watchdog parameters and state.
     fresh
         A new sample arrived (its channels are ``acc_seat``, ``acc_base``, ``rel_disp``).
+    sample_age_s
+        Age of the newest sample [s] on the host's clock, for the watchdog's stale limit
+        (0 in the simulator, where every tick has its sample).
     ideal
         ``est`` already holds the true state (simulator analysis only): skip the estimator.
     overrun, amplifier_fault
@@ -71,7 +77,16 @@ def control_tick(
         command = wd_state[LAST_COMMAND]
     wd_state[LAST_COMMAND] = command if command == command else 0.0
     current = watchdog_step(
-        wd_state, wp, fresh, acc_seat, acc_base, rel_disp, command, overrun, amplifier_fault
+        wd_state,
+        wp,
+        fresh,
+        sample_age_s,
+        acc_seat,
+        acc_base,
+        rel_disp,
+        command,
+        overrun,
+        amplifier_fault,
     )
     if is_latched(wd_state):
         controller_output_cut(cp, ctrl_state)
@@ -82,3 +97,29 @@ def control_tick(
         if not ideal:
             estimator_reset(est_state)
     return current
+
+
+@kernel
+def restart_after_stall(
+    cp: ControllerParams,
+    ctrl_state: NDArray[np.float64],
+    est_state: NDArray[np.float64],
+    wd_state: NDArray[np.float64],
+) -> float:
+    """The loop stalled: latch 0 A (reason ``stall``) and start the law and the filters over.
+
+    Whatever the estimator integrated and the law remembered describes a seat of before
+    the stall; both restart from rest (the sensor offsets measured at activation are
+    kept), and settle on fresh samples while the watchdog waits for its clean run.
+
+    Returns
+    -------
+    float
+        0.0, the current to write on this tick [A].
+    """
+    watchdog_trip(wd_state, REASON_STALL)
+    wd_state[LAST_COMMAND] = 0.0
+    controller_reset(cp, ctrl_state)
+    controller_output_cut(cp, ctrl_state)
+    estimator_reset(est_state)
+    return 0.0

@@ -202,12 +202,17 @@ class TimingStats:
         "_total_wake",
         "compute",
         "compute_overruns",
+        "longest_stall_s",
         "missed_slots",
         "overruns",
+        "seq_resyncs",
+        "stalled_s",
+        "stalls",
         "wake",
         "window_compute_overruns",
         "window_missed_slots",
         "window_overruns",
+        "window_stalls",
     )
 
     def __init__(
@@ -226,6 +231,11 @@ class TimingStats:
         self.window_overruns = 0
         self.window_missed_slots = 0
         self.window_compute_overruns = 0
+        self.stalls = 0
+        self.window_stalls = 0
+        self.longest_stall_s = 0.0
+        self.stalled_s = 0.0
+        self.seq_resyncs = 0
 
     @property
     def ticks(self) -> int:
@@ -255,6 +265,23 @@ class TimingStats:
             self.compute_overruns += 1
             self.window_compute_overruns += 1
 
+    def record_stall(self, stall_s: float) -> None:
+        """Account one stall of the loop (it ran ``stall_s`` behind its plan).
+
+        A stall is one event with a duration, not ``stall_s / period`` missed slots: the
+        tick that notices it is recorded with :meth:`record` and ``missed=0``.
+        """
+        self.stalls += 1
+        self.window_stalls += 1
+        self.stalled_s += stall_s
+        if stall_s > self.longest_stall_s:
+            self.longest_stall_s = stall_s
+
+    def record_resync(self) -> None:
+        """Count a sample whose sequence number jumped where no real stream could go
+        (backwards, or further ahead than the time since the last one allows)."""
+        self.seq_resyncs += 1
+
     def summary(self) -> dict[str, Any]:
         """Figures for the whole run so far (the window included; nothing is reset).
 
@@ -262,7 +289,10 @@ class TimingStats:
         -------
         dict
             ``ticks``, ``overruns`` (ticks that skipped slots), ``missed_slots``,
-            ``compute_overruns`` (compute longer than the period), ``bin_s``, and for
+            ``compute_overruns`` (compute longer than the period), ``stalls`` (times the
+            loop fell ``watchdog.stall_periods`` behind), ``longest_stall_s`` and
+            ``stalled_s`` (their longest and total duration), ``seq_resyncs`` (sequence
+            jumps taken as a new start, not as missed slots), ``bin_s``, and for
             ``wake`` and ``compute`` the keys ``*_p50_s``, ``*_p99_s``, ``*_p999_s``,
             ``*_max_s``, ``*_min_s``, ``*_mean_s`` in seconds (NaN before the first tick).
         """
@@ -270,7 +300,14 @@ class TimingStats:
         wake.merge_from(self.wake)
         compute = self._total_compute.copy()
         compute.merge_from(self.compute)
-        return _figures(wake, compute, self.overruns, self.missed_slots, self.compute_overruns)
+        out = _figures(wake, compute, self.overruns, self.missed_slots, self.compute_overruns)
+        out.update(
+            stalls=self.stalls,
+            longest_stall_s=self.longest_stall_s,
+            stalled_s=self.stalled_s,
+            seq_resyncs=self.seq_resyncs,
+        )
+        return out
 
     def snapshot_and_reset_window(self) -> dict[str, Any]:
         """Figures since the previous call (the periodic log line), then restart the window.
@@ -278,7 +315,8 @@ class TimingStats:
         Returns
         -------
         dict
-            The same keys as :meth:`summary`, for the window only.
+            The keys of :meth:`summary` but the stall durations and ``seq_resyncs``, for
+            the window only.
         """
         out = _figures(
             self.wake,
@@ -287,6 +325,8 @@ class TimingStats:
             self.window_missed_slots,
             self.window_compute_overruns,
         )
+        out["stalls"] = self.window_stalls
+        self.window_stalls = 0
         self._total_wake.merge_from(self.wake)
         self._total_compute.merge_from(self.compute)
         self.wake.reset()

@@ -4,6 +4,13 @@ LinuxCNC estop-latch semantics: any fault latches the output at 0 A, and only a 
 of ``rearm_ticks`` ticks (fresh, in-range, finite, no overrun, amplifier healthy) re-arms
 it. Whatever happens, what leaves here is finite and in [0, I_max] with I_max <= 2.0 A,
 whatever the config asked for.
+
+Staleness is judged by the age of the newest sample on the host's clock
+(``watchdog.stale_age_s``), not by counting ticks or timed-out reads: a frame a fraction
+of a period late is not a missing sample, and a sample older than the limit is stale
+however the ticks around it went. A stall of the loop itself (``watchdog.stall_periods``,
+detected by the daemon's loop, which owns the clock) trips with its own reason through
+:func:`watchdog_trip`.
 """
 
 from __future__ import annotations
@@ -20,11 +27,12 @@ from seatctl.jit import kernel
 #: Trip reasons (indices into the counters).
 REASON_NONE, REASON_NONFINITE, REASON_STALE, REASON_OUT_OF_RANGE, REASON_OVERRUN = range(5)
 REASON_AMPLIFIER = 5
-REASON_NAMES = ("none", "nonfinite", "stale", "out_of_range", "overrun", "amplifier")
+REASON_STALL = 6
+REASON_NAMES = ("none", "nonfinite", "stale", "out_of_range", "overrun", "amplifier", "stall")
 _N_REASONS = len(REASON_NAMES)
 
-# State vector layout.
-_STALE, _CLEAN, _OVERRUNS, _LATCHED, LAST_COMMAND, _RESET, _ACTIVE = range(7)
+# State vector layout (_AGE: the newest sample's age at the last tick [s]).
+_AGE, _CLEAN, _OVERRUNS, _LATCHED, LAST_COMMAND, _RESET, _ACTIVE = range(7)
 _COUNTS = 7
 STATE_SIZE = _COUNTS + len(REASON_NAMES)
 
@@ -33,7 +41,7 @@ class WatchdogParams(NamedTuple):
     """Limits, already capped at the hard current limit."""
 
     i_max_a: float
-    stale_ticks: int
+    stale_age_s: float
     rearm_ticks: int
     acc_limit: float
     rel_disp_limit: float
@@ -41,10 +49,15 @@ class WatchdogParams(NamedTuple):
 
 
 def watchdog_params(config: WatchdogConfig) -> WatchdogParams:
-    """Kernel parameters; I_max is capped at 2.0 A here as well as in config validation."""
+    """Kernel parameters; I_max is capped at 2.0 A here as well as in config validation.
+
+    The stale limit is kept half a nanosecond below the configured age: the daemon
+    measures ages in whole nanoseconds, and an age of exactly the limit (5 periods of a
+    virtual clock against 5 ms) must trip whatever the rounding of either to seconds.
+    """
     return WatchdogParams(
         i_max_a=min(config.i_max_a, I_MAX_HARD_LIMIT_A),
-        stale_ticks=config.stale_ticks,
+        stale_age_s=config.stale_age_s - 0.5e-9,
         rearm_ticks=config.rearm_ticks,
         acc_limit=config.acc_limit_m_s2,
         rel_disp_limit=config.rel_disp_limit_m,
@@ -83,7 +96,12 @@ def sample_in_range(p: WatchdogParams, acc_seat: float, acc_base: float, rel_dis
 
 
 @kernel
-def _trip(state: NDArray[np.float64], reason: int) -> None:
+def watchdog_trip(state: NDArray[np.float64], reason: int) -> None:
+    """Latch 0 A for ``reason`` (a ``REASON_*``), counting the onset of the fault once.
+
+    ``watchdog_step`` trips through this; the daemon calls it for a fault only it can see
+    (``REASON_STALL``). The clean run that re-arms starts again from zero.
+    """
     # Count the onset of a fault, not every tick it lasts.
     if state[_ACTIVE] != reason:
         state[_COUNTS + reason] += 1.0
@@ -97,6 +115,7 @@ def watchdog_step(
     state: NDArray[np.float64],
     p: WatchdogParams,
     fresh: bool,
+    sample_age_s: float,
     acc_seat: float,
     acc_base: float,
     rel_disp: float,
@@ -114,6 +133,9 @@ def watchdog_step(
         Limits.
     fresh
         A new sample arrived this tick (``acc_*``/``rel_disp`` are its values).
+    sample_age_s
+        Age of the newest sample on the host's clock [s] (0 for one that just arrived);
+        at ``p.stale_age_s`` or older the data is stale, whatever ``fresh`` says.
     command_a
         The controller's output (or, without a fresh sample, its last output).
     overrun
@@ -128,10 +150,7 @@ def watchdog_step(
     """
     state[_RESET] = 0.0
     fault = REASON_NONE
-    if fresh:
-        state[_STALE] = 0.0
-    else:
-        state[_STALE] += 1.0
+    state[_AGE] = sample_age_s
     if overrun:
         state[_OVERRUNS] += 1.0
     else:
@@ -139,8 +158,8 @@ def watchdog_step(
 
     if amplifier_fault:
         fault = REASON_AMPLIFIER
-    elif state[_STALE] >= p.stale_ticks:
-        fault = REASON_STALE
+    elif not sample_age_s < p.stale_age_s:
+        fault = REASON_STALE  # a NaN age is stale too
     elif state[_OVERRUNS] >= p.overrun_limit:
         fault = REASON_OVERRUN
     elif fresh and not sample_in_range(p, acc_seat, acc_base, rel_disp):
@@ -150,7 +169,7 @@ def watchdog_step(
         state[_RESET] = 1.0
 
     if fault != REASON_NONE:
-        _trip(state, fault)
+        watchdog_trip(state, fault)
         return 0.0
     state[_ACTIVE] = REASON_NONE
     if state[_LATCHED] != 0.0:

@@ -125,9 +125,10 @@ def test_abcc_forgets_its_held_current_while_the_watchdog_holds_zero() -> None:
     ep, es = estimator_params(config.estimator, 0.001), new_estimator_state()
     est, rec = np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE)
     nan = float("nan")
-    for _ in range(config.watchdog.stale_ticks + 1):
+    for tick in range(1, 7):  # no sample for 6 ms: stale at 5 ms
         current = control_tick(
-            ep, es, cp, ctrl, wp, wd, False, False, nan, nan, nan, False, False, est, rec
-        )
+            ep, es, cp, ctrl, wp, wd, False, tick * 0.001, False, nan, nan, nan, False, False,
+            est, rec,
+        )  # fmt: skip
     assert is_latched(wd) and current == 0.0
     assert ctrl[HELD_CURRENT] == 0.0

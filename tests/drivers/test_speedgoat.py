@@ -203,12 +203,13 @@ def test_read_returns_none_within_the_timeout_when_packets_stop() -> None:
         rig.close()
 
 
-def test_stale_packets_reach_zero_amps_through_the_watchdog_within_5_ms() -> None:
-    """rig-udp.yaml's input_timeout_s x stale_ticks bounds the time to 0 A after the last
-    sample: each read that times out is one stale tick for the watchdog."""
+def test_stale_packets_reach_zero_amps_through_the_watchdog_at_their_age() -> None:
+    """rig-udp.yaml's stale_age_s is the time to 0 A after the last sample: the watchdog
+    judges the newest sample's age on the host's clock, however the reads in between
+    went (here 1 ms reads that all time out)."""
     config = load_config(REPO / "configs" / "rig-udp.yaml")
-    budget_s = config.runtime.input_timeout_s * config.watchdog.stale_ticks
-    assert budget_s < 0.005  # leaves room for each read's wake-up latency
+    budget_s = config.watchdog.stale_age_s
+    assert budget_s <= 0.005
     target = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     target.bind(("127.0.0.1", 0))
     host_port = free_udp_port()
@@ -217,30 +218,32 @@ def test_stale_packets_reach_zero_amps_through_the_watchdog_within_5_ms() -> Non
         f"backend.udp.peer=127.0.0.1:{target.getsockname()[1]}"])  # fmt: skip
     params = watchdog_params(config.watchdog)
     state = new_watchdog_state()
-    times = []
+    ages = []
     with SpeedgoatBackend.from_config(config) as backend:
         for seq in range(1, 40):  # 39 fresh ticks arm the watchdog (re-arm needs 20)
             target.sendto(pack_sensor(SensorPacket(seq, 0, 0.1, 0.1, 0.001, 0.0, 0)),
                           ("127.0.0.1", host_port))  # fmt: skip
             sample = backend.sensors.read(config.runtime.input_timeout_s * 100)
             assert sample is not None
-            out = watchdog_step(state, params, True, sample.acc_seat, sample.acc_base,
+            out = watchdog_step(state, params, True, 0.0, sample.acc_seat, sample.acc_base,
                                 sample.rel_disp, 1.5, False, False)  # fmt: skip
         assert out == 1.5
         t_last = time.monotonic()
-        for _ in range(50):
-            sample = backend.sensors.read(config.runtime.input_timeout_s)
-            out = watchdog_step(state, params, sample is not None, 0.0, 0.0, 0.0, 1.5,
+        for _ in range(200):
+            sample = backend.sensors.read(0.001)
+            age_s = time.monotonic() - t_last
+            out = watchdog_step(state, params, sample is not None, age_s, 0.0, 0.0, 0.0, 1.5,
                                 False, False)  # fmt: skip
             if out == 0.0:
-                times.append(time.monotonic() - t_last)
+                ages.append(age_s)
                 break
+            assert age_s < budget_s
     target.close()
-    assert times, "the watchdog never reached 0 A"
-    print(f"\nlast sample -> 0 A through the watchdog: {times[0] * 1e3:.2f} ms "
-          f"(budget {budget_s * 1e3:.1f} ms)")  # fmt: skip
-    # The reads' own time is the budget; the slack covers scheduling on a loaded VM.
-    assert times[0] <= 0.005 + 0.02
+    assert ages, "the watchdog never reached 0 A"
+    print(f"\nlast sample -> 0 A through the watchdog: {ages[0] * 1e3:.2f} ms "
+          f"(stale age {budget_s * 1e3:.1f} ms)")  # fmt: skip
+    # One read of 1 ms past the age at most, plus scheduling slack on a loaded VM.
+    assert budget_s <= ages[0] <= budget_s + 0.001 + 0.02
 
 
 def test_thermal_status_bit_shows_in_status_and_the_next_write_is_zero(rig: Rig) -> None:

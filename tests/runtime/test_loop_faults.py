@@ -209,4 +209,5 @@ def test_each_fault_is_counted_by_reason() -> None:
         "out_of_range": 0,
         "overrun": 0,
         "amplifier": 1,
+        "stall": 0,
     }

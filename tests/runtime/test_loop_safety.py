@@ -33,7 +33,7 @@ def _pipeline(controller: str = "abcc"):  # type: ignore[no-untyped-def]
 
     def tick(acc_seat: float, acc_base: float, rel_disp: float) -> float:
         return float(
-            control_tick(ep, est_state, ctrl.params, ctrl.state, wp, wd_state, True, False,
+            control_tick(ep, est_state, ctrl.params, ctrl.state, wp, wd_state, True, 0.0, False,
                          acc_seat, acc_base, rel_disp, False, False, est, ctrl.record)
         )  # fmt: skip
 

@@ -50,6 +50,7 @@ ANY_LIMIT = st.one_of(
 TICK = st.tuples(
     ANY_FLOAT,  # command_a
     st.booleans(),  # fresh
+    st.one_of(st.floats(0.0, 0.01), ANY_FLOAT),  # sample_age_s
     st.one_of(st.floats(-60.0, 60.0), ANY_FLOAT),  # acc_seat
     st.one_of(st.floats(-60.0, 60.0), ANY_FLOAT),  # acc_base
     st.one_of(st.floats(-0.1, 0.1), ANY_FLOAT),  # rel_disp
@@ -76,26 +77,26 @@ def test_clamp_current_is_finite_and_within_limit(command: float, i_max_a: float
 @settings(max_examples=300, deadline=None)
 @given(ticks=st.lists(TICK, min_size=1, max_size=200), i_max_a=ANY_LIMIT)
 def test_watchdog_output_is_finite_and_within_limit(
-    ticks: list[tuple[float, bool, float, float, float, bool, bool]], i_max_a: float
+    ticks: list[tuple[float, bool, float, float, float, float, bool, bool]], i_max_a: float
 ) -> None:
     # Parameters built by hand, not from a validated config: the kernel's own guard is
     # what is under test.
     params = WatchdogParams(
         i_max_a=i_max_a,
-        stale_ticks=5,
+        stale_age_s=0.005,
         rearm_ticks=20,
         acc_limit=50.0,
         rel_disp_limit=0.075,
         overrun_limit=10,
     )
     state = new_watchdog_state()
-    for command, fresh, acc_seat, acc_base, rel_disp, overrun, fault in ticks:
+    for command, fresh, age_s, acc_seat, acc_base, rel_disp, overrun, fault in ticks:
         current = watchdog_step(
-            state, params, fresh, acc_seat, acc_base, rel_disp, command, overrun, fault
+            state, params, fresh, age_s, acc_seat, acc_base, rel_disp, command, overrun, fault
         )
         assert math.isfinite(current)
         assert 0.0 <= current <= _bound(i_max_a)
-        if not math.isfinite(command) or fault:
+        if not math.isfinite(command) or fault or not age_s < params.stale_age_s:
             assert current == 0.0
 
 
@@ -144,6 +145,7 @@ def test_control_tick_writes_bounded_current_for_any_samples(
             wp,
             wd_state,
             fresh,
+            0.0 if fresh else 0.002,
             False,
             acc_seat,
             acc_base,
@@ -171,10 +173,10 @@ def _config(controller: str) -> Config:
 def test_nonfinite_command_trips_once_and_rearms_after_clean_run() -> None:
     params = watchdog_params(load_config(None, []).watchdog)
     state = new_watchdog_state()
-    assert watchdog_step(state, params, True, 0.0, 0.0, 0.0, math.nan, False, False) == 0.0
+    assert watchdog_step(state, params, True, 0.0, 0.0, 0.0, 0.0, math.nan, False, False) == 0.0
     assert is_latched(state)
     outputs = [
-        watchdog_step(state, params, True, 0.0, 0.0, 0.0, 1.5, False, False)
+        watchdog_step(state, params, True, 0.0, 0.0, 0.0, 0.0, 1.5, False, False)
         for _ in range(params.rearm_ticks)
     ]
     # Clean ticks 1..19 hold 0 A; the 20th re-arms and lets the command through.
