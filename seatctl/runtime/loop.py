@@ -465,7 +465,10 @@ class ControlDaemon:
             current_port.write(current)
             compute_s = perf() - t_read
             end_ns = now_ns()
-            last_compute_s = 0.0 if stalled else compute_s
+            # The overrun rule reads the loop's own clock: on the virtual clock a slow
+            # machine (a loaded CI host) must not turn into overruns of a virtual run.
+            compute_ns = end_ns - (read_ns if input_paced else start_ns)
+            last_compute_s = 0.0 if stalled else compute_ns * 1e-9
             self.last_current_a = current
             timing.record(wake_latency_s, compute_s, 0 if stalled else missed)
             if fresh:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -17,6 +16,7 @@ from seatctl.control.estimator import (
     estimator_params,
     new_estimator_state,
 )
+from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import StopFlag, run_daemon
 from seatctl.runtime.tick import control_tick
 from seatctl.runtime.watchdog import is_latched, new_watchdog_state, trip_counts, watchdog_params
@@ -67,18 +67,16 @@ def test_an_implausible_sample_trips_and_is_kept_out_of_the_estimator() -> None:
 
 
 class _SlowWrite:
-    """Makes every amplifier write take longer than a control period."""
+    """Makes every amplifier write take longer than a control period (of virtual time)."""
 
-    def __init__(self, backend: SimBackend, seconds: float) -> None:
+    def __init__(self, backend: SimBackend, clock: VirtualClock, seconds: float) -> None:
         port = backend.current
         original = port.write
         self.values: list[float] = []
 
         def write(current_a: float) -> None:
             self.values.append(current_a)
-            end = time.perf_counter() + seconds
-            while time.perf_counter() < end:
-                pass
+            clock.advance(round(seconds * 1e9))
             original(current_a)
 
         port.write = write  # type: ignore[method-assign]
@@ -89,8 +87,10 @@ def test_compute_longer_than_a_period_every_tick_reaches_the_overrun_trip() -> N
                  "runtime.clock=virtual", "estimator.offset_window_s=0.01"]  # fmt: skip
     config = load_config(None, overrides)
     backend = SimBackend.from_config(config)
-    slow = _SlowWrite(backend, 1.5 * config.runtime.period_s)
-    result = run_daemon(config, duration_s=0.05, backend=backend, handle_signals=False)
+    clock = VirtualClock()
+    slow = _SlowWrite(backend, clock, 1.5 * config.runtime.period_s)
+    result = run_daemon(config, duration_s=0.05, backend=backend, clock=clock,
+                        handle_signals=False)  # fmt: skip
     assert result.watchdog_trips["overrun"] >= 1
     # After the 10th consecutive slow tick nothing but 0 A goes out.
     loop_writes = slow.values[-40:]
