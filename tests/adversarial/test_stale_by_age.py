@@ -1,0 +1,212 @@
+"""Issue 12, item 12, replayed: staleness is the age of the newest sample, not one read.
+
+The review ran the CAN link with 1 ms frames and ``runtime.input_timeout_s: 0.001``: a
+frame about 0.15 ms late was a timed-out read and a stale tick, and a loaded machine had
+stale trips (brief drops to 0 A). Here a real ``seatctl run`` with the shipped rig configs
+runs against the real fakes (the UDP target on loopback sockets; the CAN board on
+python-can's ``virtual`` bus, reached over the socketcand relay) whose frames are each
+sent up to half a period late, at random. Every
+such frame must be served as a fresh sample (no read timeouts, no stale trip); when the
+stream really stops, the watchdog must reach 0 A once the newest sample is
+``watchdog.stale_age_s`` old, not before, and not much after.
+
+The fakes run in a thread of the test process; a loaded 2-core VM can still pause it for
+several milliseconds. Such pauses are genuine gaps in the stream: the fake records every
+send, and each gap of 4 ms or more is allowed to cost what a real gap costs (a few read
+timeouts, one stale trip). Jitter alone costs nothing.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import random
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import can
+import pytest
+from loop_attack_support import REPO, SeatctlProcess, daemon_env, free_udp_port, warm_kernels
+
+from drivers.fakes.can_board import FakeCanBoard
+from drivers.fakes.far_end import EventLog
+from drivers.fakes.pacer import Pacer
+from drivers.fakes.socketcand import SocketcandServer
+from drivers.fakes.target import FakeTarget
+from seatctl.config import load_config
+
+JITTER_OF_PERIOD = 0.5
+#: A pause of the fake this long is a real gap in the stream, not jitter.
+GAP_S = 0.004
+PASSIVE = ["--set", "controller.name=passive", "--set", "controller.passive_current_a=1.0"]
+
+
+class JitteredPacer(Pacer):
+    """The fakes' 1 kHz pacer with each tick released up to ``jitter_s`` late, at random.
+
+    Deadlines stay absolute, so the mean rate is exactly 1 kHz; :attr:`sent` keeps the
+    monotonic time of every release that sent frames (the fake sends right after).
+    While :attr:`silent` is set the far end keeps applying commands but sends nothing.
+    """
+
+    def __init__(self, period_s: float, jitter_s: float, seed: int) -> None:
+        super().__init__(period_s)
+        self.jitter_s = jitter_s
+        self.rng = random.Random(seed)
+        self.sent: list[float] = []
+        self.silent = False
+
+    def wait(self) -> float:
+        now = super().wait()
+        release = self.deadline + self.rng.uniform(0.0, self.jitter_s)
+        while now < release:
+            time.sleep(release - now)
+            now = time.monotonic()
+        if not self.silent:
+            self.sent.append(now)
+        return now
+
+
+def _silenceable(fake: Any, pacer: JitteredPacer, send_name: str) -> None:
+    send = getattr(fake, send_name)
+
+    def maybe_send() -> None:
+        if not pacer.silent:
+            send()
+
+    setattr(fake, send_name, maybe_send)
+
+
+@contextmanager
+def jittered_far_end(kind: str, jitter_s: float) -> Iterator[tuple[Any, JitteredPacer, list[str]]]:
+    """The fake of ``kind`` in a thread of this process, with a jittered pacer; yields it,
+    the pacer and the ``seatctl run`` arguments that reach it."""
+    log = EventLog()
+    config = load_config(None, [])
+    period_s = config.runtime.period_s
+    pacer = JitteredPacer(period_s, jitter_s, seed=12)
+    if kind == "udp":
+        host_port, target_port = free_udp_port(), free_udp_port()
+        fake: Any = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port), log)
+        args = ["--config", str(REPO / "configs" / "rig-udp.yaml"),
+                "--set", f"backend.udp.bind=127.0.0.1:{host_port}",
+                "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
+        _silenceable(fake, pacer, "send_sample")
+        fake.pacer = pacer
+        fake.start()
+        try:
+            yield fake, pacer, args
+        finally:
+            fake.stop()
+        return
+    channel = f"stale-age-{random.randrange(1 << 30)}"
+    board_bus = can.Bus(interface="virtual", channel=channel)
+    fake = FakeCanBoard(config, board_bus, log)
+    server = SocketcandServer(channel)
+    args = ["--config", str(REPO / "configs" / "rig-can.yaml"),
+            "--set", "backend.can.interface=socketcand", "--set", f"backend.can.channel={channel}",
+            "--set", f"backend.can.port={server.port}"]  # fmt: skip
+    _silenceable(fake, pacer, "send_frames")
+    fake.pacer = pacer
+    server.start()
+    fake.start()
+    try:
+        yield fake, pacer, args
+    finally:
+        fake.stop()
+        server.stop()
+        board_bus.shutdown()
+
+
+def _gaps(sent: list[float]) -> list[float]:
+    return [b - a for a, b in itertools.pairwise(sent) if b - a >= GAP_S]
+
+
+@pytest.fixture(scope="module")
+def kernels_warm() -> None:
+    warm_kernels()
+
+
+def _jittered_run(kind: str, run_s: float, silent_after_s: float | None) -> dict[str, Any]:
+    with jittered_far_end(kind, JITTER_OF_PERIOD * 0.001) as (fake, pacer, args):
+        daemon = SeatctlProcess(
+            ["run", *args, *PASSIVE, "--duration", str(run_s), "--json"], daemon_env()
+        )
+        try:
+            daemon.wait_activated()
+            loop_start = time.monotonic()
+            if silent_after_s is not None:
+                time.sleep(silent_after_s)
+                pacer.silent = True
+            code, out, err = daemon.finish(timeout_s=run_s + 60)
+        finally:
+            daemon.kill()
+        assert code == 0, err[-3000:]
+        sent = [t for t in pacer.sent if t >= loop_start]
+        applied = [e for e in fake.far.log.of("applied") if e["t"] >= loop_start]
+    return {
+        "payload": json.loads(out),
+        "sent": sent,
+        "gaps": _gaps(sent),
+        "applied": applied,
+    }
+
+
+def _print(kind: str, run: dict[str, Any]) -> None:
+    payload = run["payload"]
+    print(
+        f"\n{kind}: {len(run['sent'])} frames released up to {JITTER_OF_PERIOD} period late, "
+        f"read timeouts {payload['backend_counters']['read_timeouts']}, "
+        f"trips {payload['watchdog_trips']}, the fake's own gaps >= {GAP_S * 1e3:.0f} ms: "
+        f"{[round(g * 1e3, 1) for g in run['gaps']]}"
+    )
+
+
+@pytest.mark.usefixtures("kernels_warm")
+@pytest.mark.parametrize("kind", ["udp", "can"])
+def test_jittered_frames_are_fresh_samples_and_a_silent_stream_trips_at_its_age(
+    kind: str,
+) -> None:
+    run = _jittered_run(kind, run_s=4.0, silent_after_s=3.0)
+    _print(kind, run)
+    payload = run["payload"]
+    trips = payload["watchdog_trips"]
+    timeouts = payload["backend_counters"]["read_timeouts"]
+    gaps: list[float] = run["gaps"]
+    config = load_config(REPO / "configs" / f"rig-{kind}.yaml")
+    # While the stream ran, a late frame was only late: only the fake's own pauses
+    # (measured) may cost a trip. The silence at the end is the one expected trip.
+    assert trips["stale"] - 1 <= len(gaps), trips
+    # Read timeouts: one per input_timeout_s of the final silence, a few per real pause.
+    # The old 1 ms reads gave one for about every third jittered frame.
+    silence = 1.0 / config.runtime.input_timeout_s
+    assert timeouts <= silence + 10 * len(gaps) + 2, timeouts
+
+    # The stream stops: 0 A when the newest sample is stale_age_s old, not earlier.
+    last_sent = run["sent"][-1]
+    armed = [e for e in run["applied"] if e["t"] <= last_sent]
+    assert armed and armed[-1]["current_a"] == 1.0, "not armed when the stream stopped"
+    zero = next(e for e in run["applied"] if e["t"] > last_sent and e["current_a"] == 0.0)
+    delay_s = zero["t"] - last_sent
+    age_s = config.watchdog.stale_age_s
+    print(f"{kind}: last frame -> 0 A at the far end in {delay_s * 1e3:.2f} ms "
+          f"(watchdog.stale_age_s {age_s * 1e3:.1f} ms)")  # fmt: skip
+    assert delay_s >= age_s
+    assert delay_s <= 10 * age_s
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("kernels_warm")
+@pytest.mark.parametrize("kind", ["udp", "can"])
+def test_a_minute_of_jittered_frames_has_no_stale_trip(kind: str) -> None:
+    run = _jittered_run(kind, run_s=60.0, silent_after_s=None)
+    _print(kind, run)
+    payload = run["payload"]
+    gaps: list[float] = run["gaps"]
+    timeouts = payload["backend_counters"]["read_timeouts"]
+    assert payload["watchdog_trips"]["stale"] <= len(gaps)
+    assert timeouts <= 10 * len(gaps)
+    if not gaps:
+        assert payload["watchdog_trips"]["stale"] == 0 and timeouts == 0
