@@ -151,6 +151,13 @@ def _print_summary(payload: dict[str, Any]) -> None:
             f" us  p99.9 {t[f'{what}_p999_s'] * us:8.1f} us  max {t[f'{what}_max_s'] * us:8.1f} us"
         )
     print(f"  overruns {t['overruns']} (missed slots {t['missed_slots']})")
+    if t.get("stalls"):
+        print(
+            f"  stalls {t['stalls']} (longest {t['longest_stall_s'] * 1e3:.1f} ms, "
+            f"{t['stalled_s']:.3f} s in all)"
+        )
+    if t.get("seq_resyncs"):
+        print(f"  sequence resyncs {t['seq_resyncs']}")
     trips = payload["watchdog_trips"]
     print("watchdog trips: " + ", ".join(f"{k} {v}" for k, v in trips.items()))
     if payload["backend_counters"]:

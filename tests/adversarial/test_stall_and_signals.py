@@ -255,3 +255,30 @@ def test_stall_on_udp_discards_the_backlog_and_latches_zero_amps(
     print(f"\nudp: current again {energised[0]['t'] - resumed:.4f} s after the resume")
     assert energised[0]["t"] - resumed >= REARM_FLOOR_S
     _assert_stall_summary(payload)
+
+
+@pytest.mark.usefixtures("kernels_cached")
+def test_hangup_during_a_real_time_calibration_trial_stops_it_safely(
+    tmp_path: Path, processes: list[SeatctlProcess]
+) -> None:
+    # calibrate-delay on a backend runs each trial through the daemon: same guarantee.
+    applied = tmp_path / "amplifier.log"
+    sweep = SeatctlProcess(
+        ["calibrate-delay", "--sequential", "--set", "runtime.clock=real",
+         "--tau-min", "0", "--tau-max", "0.04", "--tau-step", "0.02", "--refine-step", "0",
+         "--settle", "1", "--measure", "2", "--pause", "0.2", "--json"],
+        daemon_env(**{APPLIED_LOG_ENV: str(applied)}),
+    )  # fmt: skip
+    processes.append(sweep)
+    deadline = time.monotonic() + 120
+    while not any(e.kind == "enable" for e in read_sim_amplifier_log(applied)):
+        assert sweep.proc.poll() is None and time.monotonic() < deadline, "no trial started"
+        time.sleep(0.02)
+    time.sleep(0.3)  # inside the first trial, the amplifier enabled
+    sweep.proc.send_signal(signal.SIGHUP)
+    code, out, err = sweep.finish(timeout_s=60.0)
+    assert code == 130, err[-3000:]  # an interrupted sweep, with its partial table
+    payload = json.loads(out)
+    assert payload["complete"] is False and payload["stopped_by"] == "SIGHUP"
+    events = read_sim_amplifier_log(applied)
+    assert events[-1].kind == "safe" and events[-1].enabled is False
