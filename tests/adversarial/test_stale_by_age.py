@@ -21,6 +21,7 @@ from __future__ import annotations
 import itertools
 import json
 import random
+import signal
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -129,18 +130,21 @@ def kernels_warm() -> None:
     warm_kernels()
 
 
-def _jittered_run(kind: str, run_s: float, silent_after_s: float | None) -> dict[str, Any]:
+def _jittered_run(kind: str, run_s: float, silent_for_s: float) -> dict[str, Any]:
+    """``seatctl run`` against the jittered fake for ``run_s`` after activation, the last
+    ``silent_for_s`` of it with the fake silent, then SIGTERM."""
     with jittered_far_end(kind, JITTER_OF_PERIOD * 0.001) as (fake, pacer, args):
-        daemon = SeatctlProcess(
-            ["run", *args, *PASSIVE, "--duration", str(run_s), "--json"], daemon_env()
-        )
+        daemon = SeatctlProcess(["run", *args, *PASSIVE, "--json"], daemon_env())
         try:
             daemon.wait_activated()
             loop_start = time.monotonic()
-            if silent_after_s is not None:
-                time.sleep(silent_after_s)
+            time.sleep(run_s - silent_for_s)
+            if silent_for_s > 0.0:
+                _wait_armed(fake.far)
                 pacer.silent = True
-            code, out, err = daemon.finish(timeout_s=run_s + 60)
+                time.sleep(silent_for_s)
+            daemon.proc.send_signal(signal.SIGTERM)
+            code, out, err = daemon.finish(timeout_s=60)
         finally:
             daemon.kill()
         assert code == 0, err[-3000:]
@@ -152,6 +156,18 @@ def _jittered_run(kind: str, run_s: float, silent_after_s: float | None) -> dict
         "gaps": _gaps(sent),
         "applied": applied,
     }
+
+
+def _wait_armed(far: Any, timeout_s: float = 10.0) -> None:
+    """Until the far end has carried 1 A for 50 ms (a loaded VM's own pauses can have the
+    watchdog holding 0 A at any moment; the silence must start from an armed host)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        changes = far.log.of("applied")
+        if far.applied_a == 1.0 and changes and time.monotonic() - changes[-1]["t"] > 0.05:
+            return
+        time.sleep(0.005)
+    raise AssertionError("the host never stayed armed for 50 ms: is the machine overloaded?")
 
 
 def _print(kind: str, run: dict[str, Any]) -> None:
@@ -169,7 +185,7 @@ def _print(kind: str, run: dict[str, Any]) -> None:
 def test_jittered_frames_are_fresh_samples_and_a_silent_stream_trips_at_its_age(
     kind: str,
 ) -> None:
-    run = _jittered_run(kind, run_s=4.0, silent_after_s=3.0)
+    run = _jittered_run(kind, run_s=3.5, silent_for_s=0.5)
     _print(kind, run)
     payload = run["payload"]
     trips = payload["watchdog_trips"]
@@ -181,7 +197,7 @@ def test_jittered_frames_are_fresh_samples_and_a_silent_stream_trips_at_its_age(
     assert trips["stale"] - 1 <= len(gaps), trips
     # Read timeouts: one per input_timeout_s of the final silence, a few per real pause.
     # The old 1 ms reads gave one for about every third jittered frame.
-    silence = 1.0 / config.runtime.input_timeout_s
+    silence = 1.5 * 0.5 / config.runtime.input_timeout_s
     assert timeouts <= silence + 10 * len(gaps) + 2, timeouts
 
     # The stream stops: 0 A when the newest sample is stale_age_s old, not earlier.
@@ -201,7 +217,7 @@ def test_jittered_frames_are_fresh_samples_and_a_silent_stream_trips_at_its_age(
 @pytest.mark.usefixtures("kernels_warm")
 @pytest.mark.parametrize("kind", ["udp", "can"])
 def test_a_minute_of_jittered_frames_has_no_stale_trip(kind: str) -> None:
-    run = _jittered_run(kind, run_s=60.0, silent_after_s=None)
+    run = _jittered_run(kind, run_s=60.0, silent_for_s=0.0)
     _print(kind, run)
     payload = run["payload"]
     gaps: list[float] = run["gaps"]
