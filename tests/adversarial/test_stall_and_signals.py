@@ -19,13 +19,14 @@ from __future__ import annotations
 import json
 import signal
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 from loop_attack_support import (
     REPO,
     SeatctlProcess,
+    SimAmplifierEvent,
     daemon_env,
     free_udp_port,
     read_json_lines,
@@ -188,26 +189,58 @@ def _assert_stall_summary(payload: dict[str, object]) -> None:
     )
 
 
+def _sim_current_at(events: list[SimAmplifierEvent], t_s: float) -> float:
+    """What the sim amplifier applied at ``t_s`` (its log holds only the changes)."""
+    value = 0.0
+    for e in events:
+        if e.t_s > t_s:
+            break
+        value = e.applied_a if e.kind == "write" else 0.0
+    return value
+
+
+def _wait_until(condition: Callable[[], bool], what: str, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.005)
+
+
 @pytest.mark.usefixtures("kernels_cached")
 def test_stall_on_the_sim_backend_latches_zero_amps_until_rearmed(
     tmp_path: Path, processes: list[SeatctlProcess]
 ) -> None:
     daemon, _record, applied = _start_sim(tmp_path, processes)
-    time.sleep(0.5)
+
+    def armed_for_50_ms() -> bool:
+        events = read_sim_amplifier_log(applied)
+        return _sim_current_at(events, time.monotonic()) == 1.0 and (
+            time.monotonic() - events[-1].t_s > 0.05
+        )
+
+    _wait_until(armed_for_50_ms, "never armed: is the machine overloaded?")
     resumed = _stall(daemon)
-    time.sleep(0.5)
+
+    def rearmed() -> bool:
+        return any(
+            e.t_s > resumed and e.kind == "write" and e.applied_a == 1.0
+            for e in read_sim_amplifier_log(applied)
+        )
+
+    _wait_until(rearmed, "never re-armed after the stall")
     daemon.proc.send_signal(signal.SIGTERM)
     code, out, err = daemon.finish(timeout_s=30.0)
     payload = _assert_safe_stop("SIGTERM", code, out, err, applied, None)
-    after = [e for e in read_sim_amplifier_log(applied) if e.t_s > resumed]
-    assert after, "nothing written after the resume"
-    # The amplifier logs a write only when the value changes: the first line after the
-    # resume is the stall's 0 A, and 1 A comes back no sooner than the re-arm run.
+    events = read_sim_amplifier_log(applied)
+    after = [e for e in events if e.t_s > resumed]
+    # 1 A before the stop; 0 A from the first write after the resume (the amplifier logs
+    # only changes) until the re-arm run of fresh ticks is over.
     assert after[0].kind == "write" and after[0].applied_a == 0.0, after[:3]
-    energised = [e for e in after if e.kind == "write" and e.applied_a != 0.0]
-    assert energised, "never re-armed after the stall"
-    print(f"\nsim: 0 A after the resume, 1 A again {energised[0].t_s - resumed:.4f} s after it")
-    assert energised[0].t_s - resumed >= REARM_FLOOR_S
+    window = [e for e in after if e.t_s <= resumed + REARM_FLOOR_S]
+    assert all(e.applied_a == 0.0 for e in window), window
+    energised = next(e for e in after if e.kind == "write" and e.applied_a != 0.0)
+    print(f"\nsim: 0 A after the resume, 1 A again {energised.t_s - resumed:.4f} s after it")
+    assert energised.t_s - resumed >= REARM_FLOOR_S
     _assert_stall_summary(payload)
 
 
@@ -238,7 +271,14 @@ def test_stall_on_udp_discards_the_backlog_and_latches_zero_amps(
     daemon.wait_activated()
     time.sleep(0.5)
     resumed = _stall(daemon)
-    time.sleep(0.5)
+
+    def rearmed() -> bool:
+        return any(
+            e["event"] == "applied" and e["t"] > resumed and e["current_a"] > 0.0
+            for e in read_json_lines(status)
+        )
+
+    _wait_until(rearmed, "never re-armed after the stall")
     daemon.proc.send_signal(signal.SIGTERM)
     code, out, err = daemon.finish(timeout_s=30.0)
     fake.proc.send_signal(signal.SIGTERM)
