@@ -22,6 +22,8 @@ import itertools
 import json
 import random
 import signal
+import socket
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -58,6 +60,8 @@ class JitteredPacer(Pacer):
         self.rng = random.Random(seed)
         self.sent: list[float] = []
         self.silent = False
+        #: Off when something downstream (the CAN relay) notes the send times instead.
+        self.record = True
 
     def wait(self) -> float:
         now = super().wait()
@@ -65,9 +69,37 @@ class JitteredPacer(Pacer):
         while now < release:
             time.sleep(release - now)
             now = time.monotonic()
-        if not self.silent:
+        if not self.silent and self.record:
             self.sent.append(now)
         return now
+
+
+class TimedSocketcandServer(SocketcandServer):
+    """The socketcand relay, noting when each sensor frame leaves for the host.
+
+    The relay is three Python threads of this process: its own pauses are gaps of the
+    stream as the host sees it, so on CAN the gaps are measured here, not at the board.
+    """
+
+    def __init__(self, channel: str, sensors_id: int) -> None:
+        super().__init__(channel)
+        self.sensors_id = sensors_id
+        self.sent: list[float] = []
+
+    def _to_client(self, conn: socket.socket, bus: can.BusABC, done: threading.Event) -> None:
+        while not done.is_set() and not self._stop.is_set():
+            msg = bus.recv(timeout=0.05)
+            if msg is None or msg.is_error_frame:
+                continue
+            text = (
+                f"< frame {msg.arbitration_id:03X} {msg.timestamp:.6f} {msg.data.hex().upper()} >"
+            )
+            try:
+                conn.sendall(text.encode("ascii"))
+            except OSError:
+                return
+            if msg.arbitration_id == self.sensors_id:
+                self.sent.append(time.monotonic())
 
 
 def _silenceable(fake: Any, pacer: JitteredPacer, send_name: str) -> None:
@@ -105,7 +137,9 @@ def jittered_far_end(kind: str, jitter_s: float) -> Iterator[tuple[Any, Jittered
     channel = f"stale-age-{random.randrange(1 << 30)}"
     board_bus = can.Bus(interface="virtual", channel=channel)
     fake = FakeCanBoard(config, board_bus, log)
-    server = SocketcandServer(channel)
+    server = TimedSocketcandServer(channel, fake.codec.sensors_id)
+    pacer.sent = server.sent  # what the host is sent, after the relay
+    pacer.record = False
     args = ["--config", str(REPO / "configs" / "rig-can.yaml"),
             "--set", "backend.can.interface=socketcand", "--set", f"backend.can.channel={channel}",
             "--set", f"backend.can.port={server.port}"]  # fmt: skip
