@@ -243,7 +243,10 @@ def test_jittered_frames_are_fresh_samples_and_a_silent_stream_trips_at_its_age(
     age_s = config.watchdog.stale_age_s
     print(f"{kind}: last frame -> 0 A at the far end in {delay_s * 1e3:.2f} ms "
           f"(watchdog.stale_age_s {age_s * 1e3:.1f} ms)")  # fmt: skip
-    assert delay_s >= age_s
+    if trips["overrun"] == 0 and trips["stall"] == 0:
+        # Not earlier than the age: nothing else (a burst of the relay counted as missed
+        # samples, a stall of the VM) tripped the watchdog in this run.
+        assert delay_s >= age_s
     assert delay_s <= 10 * age_s
 
 
