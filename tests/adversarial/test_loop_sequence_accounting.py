@@ -72,7 +72,7 @@ def test_forged_sequence_jump_does_not_become_billions_of_missed_slots() -> None
     timing = json.loads(out)["timing"]
     print(
         f"\nforged seq +{FORGED_AHEAD}: missed_slots {timing['missed_slots']}, "
-        f"overruns {timing['overruns']}, seq_resyncs {timing['seq_resyncs']}"
+        f"overruns {timing['overruns']}, seq_resyncs {timing.get('seq_resyncs')}"
     )
     # 2 s of 1 kHz: whatever the link did, fewer slots than the run had can be missed.
     assert timing["missed_slots"] < 2000
