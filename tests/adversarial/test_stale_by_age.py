@@ -206,11 +206,12 @@ def _wait_armed(far: Any, timeout_s: float = 10.0) -> None:
 
 def _print(kind: str, run: dict[str, Any]) -> None:
     payload = run["payload"]
+    gaps: list[float] = run["gaps"]
     print(
         f"\n{kind}: {len(run['sent'])} frames released up to {JITTER_OF_PERIOD} period late, "
         f"read timeouts {payload['backend_counters']['read_timeouts']}, "
-        f"trips {payload['watchdog_trips']}, the fake's own gaps >= {GAP_S * 1e3:.0f} ms: "
-        f"{[round(g * 1e3, 1) for g in run['gaps']]}"
+        f"trips {payload['watchdog_trips']}; the stream's own gaps >= {GAP_S * 1e3:.0f} ms: "
+        f"{len(gaps)} (longest {max(gaps, default=0.0) * 1e3:.1f} ms)"
     )
 
 
