@@ -53,10 +53,11 @@ ZERO_TOLERANCE_A = 1e-3
 #: Far-end status bits that the CAN board never puts on 0x101's identifier.
 WRONG_STATUS_ID = 0x181
 # A constant current makes "armed" (1.5 A) and "latched" (0 A) plain in the fake's log. A
-# host read waits up to 20 ms for the far end's frame: on this shared VM a descheduled
-# fake then costs a late tick, not a stale-sensor trip that would blur what is tested.
+# host read waits up to 20 ms for the far end's frame, and a sample is stale at 20 ms: on
+# this shared VM a descheduled fake then costs a late tick, not a stale-sensor trip that
+# would blur what is tested.
 CASE = ["--set", "controller.name=passive", "--set", f"controller.passive_current_a={COMMAND_A}",
-        "--set", "runtime.input_timeout_s=0.02", "--set", "watchdog.stale_ticks=5"]  # fmt: skip
+        "--set", "runtime.input_timeout_s=0.02", "--set", "watchdog.stale_age_s=0.02"]  # fmt: skip
 
 
 def _seatctl(*args: str) -> list[str]:
