@@ -105,9 +105,10 @@ def link(tmp_path: Path, key_file: Path | None = None) -> Iterator[Session]:
         # SCHED_FIFO where allowed (a refused privilege is logged and ignored): the tests
         # are about packets, and a daemon descheduled for 20 ms would trip by itself.
         "runtime.rt_priority=20",
-        # 4 stale ticks of 5 ms: 20 ms without an accepted sample trips, so the 50 ms the
-        # old code refused the real stream for trips, and a machine's hiccup rarely does.
+        # 20 ms without an accepted sample trips: the 50 ms the old code refused the real
+        # stream for trips, and a machine's hiccup rarely does.
         "runtime.input_timeout_s=0.005",
+        "watchdog.stale_age_s=0.02",
     ]
     if key_file is not None:
         overrides.append(f"backend.udp.auth_key_file={key_file}")
