@@ -121,3 +121,9 @@ recorder:
 
 backend:
   name: sim
+
+bound:                     # `seatctl bound`: the clairvoyant optimum of a case
+  block_s: 0.005           # the plan holds each current this long (whole control periods)
+  max_iterations: 400      # L-BFGS-B iterations of each refinement
+  screen_iterations: 20    # iterations every start plan gets before the best is refined
+  tolerance: 1.0e-5        # a search ends when FW-RMS gains less than this in 10 iterations

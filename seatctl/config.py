@@ -345,6 +345,22 @@ class BackendConfig:
 
 
 @section
+class BoundConfig:
+    """The clairvoyant bound (``seatctl bound``): plan resolution and search budget."""
+
+    block_s: float = fld(
+        0.005, lo=0.0, lo_open=True, hi=1.0, doc="plan step: whole runtime.period_s ticks"
+    )
+    max_iterations: int = fld(400, lo=1, hi=100000, doc="L-BFGS-B iterations per refinement")
+    screen_iterations: int = fld(
+        20, lo=0, hi=100000, doc="iterations every start plan gets before the best is refined"
+    )
+    tolerance: float = fld(
+        1e-5, lo=0.0, hi=0.1, doc="relative FW-RMS progress over 10 iterations ending a search"
+    )
+
+
+@section
 class Config:
     """The whole resolved configuration."""
 
@@ -358,6 +374,7 @@ class Config:
     runtime: RuntimeConfig = fld(RuntimeConfig())
     recorder: RecorderConfig = fld(RecorderConfig())
     backend: BackendConfig = fld(BackendConfig())
+    bound: BoundConfig = fld(BoundConfig())
 
 
 DEFAULT_CONFIG_NAME = "paper.yaml"
