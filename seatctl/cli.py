@@ -23,6 +23,7 @@ from seatctl.errors import SeatctlError, UsageError
 COMMANDS: tuple[str, ...] = (
     "run",
     "simulate",
+    "bound",
     "compare",
     "calibrate_delay",
     "metrics",

@@ -11,8 +11,11 @@ import argparse
 from seatctl.config import CONTROLLERS
 
 
-def add_case_options(parser: argparse.ArgumentParser, *, controller: bool = True) -> None:
-    """Add ``--controller --excitation --duration --mass --seed --current``."""
+def add_case_options(
+    parser: argparse.ArgumentParser, *, controller: bool = True, current: bool = True
+) -> None:
+    """Add ``--controller --excitation --duration --mass --seed --current`` (the first and
+    the last optional: a command that chooses the current itself has neither)."""
     if controller:
         parser.add_argument(
             "--controller", choices=CONTROLLERS, help="controller (config key controller.name)"
@@ -27,6 +30,8 @@ def add_case_options(parser: argparse.ArgumentParser, *, controller: bool = True
     )
     parser.add_argument("--mass", type=float, metavar="KG", help="seated mass (plant.mass_kg)")
     parser.add_argument("--seed", type=int, help="random seed (excitation.seed)")
+    if not current:
+        return
     parser.add_argument(
         "--current",
         type=float,
