@@ -46,6 +46,9 @@ from seatctl.studies.plan_playback import play_plan
 #: A current this close to a bound [A] counts as sitting on it (time_at_0a, time_at_2a).
 AT_BOUND_A = 0.01
 
+#: Memory the searches may hold [bytes]: every RK4 stage of the run, per search.
+MAX_STAGE_MEMORY_BYTES = 1 << 30
+
 
 @dataclass(frozen=True, slots=True)
 class StartResult:
@@ -201,6 +204,22 @@ def plan_statistics(
     )
 
 
+#: Start plans at most: 0 A, I_max, the best constant, the skyhook.
+_MAX_STARTS = 4
+
+
+def _check_memory(n_ticks: int, period_s: float, substeps_held: int) -> None:
+    per_tick = 4 * 3 * 8 * substeps_held  # [q, qd, i] per RK4 stage, float64
+    if n_ticks * per_tick > MAX_STAGE_MEMORY_BYTES:
+        longest_s = MAX_STAGE_MEMORY_BYTES // per_tick * period_s
+        raise UsageError(
+            f"the bound keeps every RK4 stage of the run in memory: "
+            f"{n_ticks * period_s:g} s need {n_ticks * per_tick / 2**30:.1f} GiB, more than "
+            f"the {MAX_STAGE_MEMORY_BYTES / 2**30:g} GiB it may use; run at most "
+            f"{longest_s:g} s (--duration, excitation.duration_s)"
+        )
+
+
 def _skyhook_command(config: Config, motion: BaseMotion, delay_ticks: int) -> NDArray[np.float64]:
     # On-off skyhook on the true state of a plant without the transport delay, then sent
     # that much earlier: what a skyhook that could see the future would command.
@@ -267,7 +286,13 @@ def compute_bound(
     """
     t_start = time.perf_counter()
     period_s = config.runtime.period_s
+    plant = plant_params(config.plant, period_s)
+    coarse = plant._replace(substeps=screen_substeps(plant))
+    held = plant.substeps + _MAX_STARTS * coarse.substeps
     if motion is None:
+        if not config.excitation.name.startswith("file:"):
+            # Refused before a long excitation is generated, not after.
+            _check_memory(round(config.excitation.duration_s / period_s), period_s, held)
         motion = make_excitation(config.excitation, period_s)
     n = len(motion.t) - 1
     skip_s = evaluation_skip_s(config)
@@ -280,16 +305,25 @@ def compute_bound(
     blocks = block_ticks(config)
     i_max = config.watchdog.i_max_a
     bc = config.bound
-    plant = plant_params(config.plant, period_s)
-    coarse = plant._replace(substeps=screen_substeps(plant))
+    _check_memory(n, period_s, held)
     sos = wk_sos(1.0 / period_s)
     zdd = np.ascontiguousarray(motion.zdd, dtype=np.float64)
     exact = PlanObjective(plant, zdd, sos, start, blocks)
 
     constants = [c for c in CONSTANT_CURRENTS_A if c <= i_max] or [0.0]
     constant_ms = [exact.mean_square(np.full(n, c)) for c in constants]
+    if not all(math.isfinite(v) for v in constant_ms):
+        raise UsageError(
+            "the plant's integration diverges at a constant current: give it more RK4 "
+            f"sub-steps (plant.substeps = {config.plant.substeps}) for this coil lag "
+            f"(plant.current_lag_s = {config.plant.current_lag_s:g} s) and mass"
+        )
     best_index = int(np.argmin(constant_ms))
     best_current = constants[best_index]
+    if coarse.substeps < plant.substeps:
+        probe = PlanObjective(coarse, zdd, sos, start, blocks)
+        if not all(math.isfinite(probe.mean_square(np.full(n, c))) for c in (0.0, i_max)):
+            coarse = plant  # the cheaper step is too long for this plant: search on its own
 
     delay_ticks = int(math.floor(plant.delay_ticks + 1e-9))
     starts: list[tuple[str, NDArray[np.float64]]] = [
