@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -242,6 +243,8 @@ def _search_all(
     tolerance: float,
     workers: int,
 ) -> list[SearchResult]:
+    cancel = threading.Event()
+
     def run(index: int) -> SearchResult:
         return minimise_plan(
             objectives[index],
@@ -249,13 +252,20 @@ def _search_all(
             i_max_a,
             max_iterations=iterations,
             tolerance=tolerance,
+            cancel=cancel,
         )
 
     if workers <= 1 or len(starts) <= 1:
         return [run(i) for i in range(len(starts))]
     # The kernels release the GIL, so the starts' searches overlap on several cores.
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(run, range(len(starts))))
+        try:
+            return list(pool.map(run, range(len(starts))))
+        except BaseException:
+            # Ctrl-C lands in this thread; the workers stop at their next iteration
+            # instead of finishing their searches before the pool lets go.
+            cancel.set()
+            raise
 
 
 def compute_bound(

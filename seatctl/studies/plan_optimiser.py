@@ -9,6 +9,7 @@ between blocks and ticks, and the bounded quasi-Newton search.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -145,11 +146,13 @@ def minimise_plan(
     *,
     max_iterations: int,
     tolerance: float,
+    cancel: threading.Event | None = None,
 ) -> SearchResult:
     """Minimise the objective over plans in [0, i_max_a] with L-BFGS-B (bounds exact).
 
-    The search stops after ``max_iterations``, or once FW-RMS has improved by less than
-    ``tolerance`` (relative) over the last :data:`PROGRESS_WINDOW` iterations.
+    The search stops after ``max_iterations``, once FW-RMS has improved by less than
+    ``tolerance`` (relative) over the last :data:`PROGRESS_WINDOW` iterations, or at the
+    next iteration after ``cancel`` is set.
 
     Parameters
     ----------
@@ -163,6 +166,8 @@ def minimise_plan(
         Iteration budget.
     tolerance
         Relative FW-RMS progress below which the search counts as converged.
+    cancel
+        Set by another thread to end the search early (an interrupted command).
 
     Returns
     -------
@@ -183,6 +188,8 @@ def minimise_plan(
 
     def callback(intermediate_result: OptimizeResult) -> None:
         progress.append(float(intermediate_result.fun))
+        if cancel is not None and cancel.is_set():
+            raise _Converged
         if len(progress) > PROGRESS_WINDOW:
             old, new = progress[-1 - PROGRESS_WINDOW], progress[-1]
             # fun is a mean square: its relative change is twice FW-RMS's.
