@@ -210,6 +210,6 @@ def minimise_plan(
     return SearchResult(
         plan_a=x,
         fw_rms=math.sqrt(value),
-        iterations=int(result.nit) if result.nit else len(progress),
+        iterations=len(progress),
         evaluations=objective.evaluations - start_evaluations,
     )
