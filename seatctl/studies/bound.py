@@ -60,8 +60,8 @@ class StartResult:
     name
         Which start (``0 A``, ``2 A``, ``best constant``, ``skyhook``).
     start_fw_rms, fw_rms
-        FW-RMS [m/s²] of the start plan and after its screening iterations (on the
-        screening integration, noise-free).
+        Noise-free FW-RMS [m/s²] of the start plan (on the plant's integration) and after
+        its screening iterations (on the screening integration).
     iterations
         Screening iterations it got.
     """
@@ -268,6 +268,75 @@ def _search_all(
             raise
 
 
+@dataclass(frozen=True, slots=True)
+class _Search:
+    plan_a: NDArray[np.float64]
+    screened: list[SearchResult]
+    searches: list[SearchResult]
+
+
+def _start_plans(
+    config: Config, motion: BaseMotion, exact: PlanObjective, best_current_a: float
+) -> list[tuple[str, NDArray[np.float64]]]:
+    i_max = config.watchdog.i_max_a
+    starts: list[tuple[str, NDArray[np.float64]]] = [("0 A", np.zeros(exact.n_blocks))]
+    if i_max > 0.0:
+        starts.append((f"{i_max:g} A", np.full(exact.n_blocks, i_max)))
+    if 0.0 < best_current_a < i_max:
+        starts.append(("best constant", np.full(exact.n_blocks, best_current_a)))
+    delay_ticks = int(math.floor(exact.plant.delay_ticks + 1e-9))
+    starts.append(("skyhook", exact.blocks(_skyhook_command(config, motion, delay_ticks))))
+    return starts
+
+
+def _search(
+    config: Config,
+    exact: PlanObjective,
+    coarse: PlantParams,
+    starts: list[tuple[str, NDArray[np.float64]]],
+    workers: int,
+) -> _Search:
+    # Screen every start, refine the best on the cheaper integration, finish on the plant's.
+    bc = config.bound
+    i_max = config.watchdog.i_max_a
+    screen = [
+        PlanObjective(coarse, exact.zdd, exact.sos, exact.start, exact.block_ticks) for _ in starts
+    ]
+    if bc.screen_iterations > 0:
+        screened = _search_all(screen, starts, i_max, bc.screen_iterations, 0.0, workers)
+    else:
+        screened = [
+            SearchResult(plan, math.sqrt(screen[0].mean_square(screen[0].command(plan))), 0, 0)
+            for _, plan in starts
+        ]
+    winner = min(range(len(starts)), key=lambda i: screened[i].fw_rms)
+    searches = list(screened)
+    plan = screened[winner].plan_a
+    levels = [screen[winner], exact] if coarse.substeps < exact.plant.substeps else [exact]
+    for objective in levels:
+        searches.append(
+            minimise_plan(
+                objective, plan, i_max, max_iterations=bc.max_iterations, tolerance=bc.tolerance
+            )
+        )
+        plan = searches[-1].plan_a
+    return _Search(plan_a=plan, screened=screened, searches=searches)
+
+
+def _window_start(config: Config, n_ticks: int) -> int:
+    # The first sample compute_metrics evaluates, by the same rule.
+    period_s = config.runtime.period_s
+    skip_s = evaluation_skip_s(config)
+    start = max(0, math.ceil(skip_s * (1.0 / period_s) - 1e-9))
+    if start >= n_ticks:
+        raise UsageError(
+            f"a run of {n_ticks * period_s:g} s leaves nothing after skipping the first "
+            f"{skip_s:g} s: run longer (--duration, excitation.duration_s) or skip less "
+            "(metrics.skip_s)"
+        )
+    return start
+
+
 def compute_bound(
     config: Config, *, motion: BaseMotion | None = None, workers: int | None = None
 ) -> BoundResult:
@@ -291,11 +360,13 @@ def compute_bound(
     Raises
     ------
     UsageError
-        When the run leaves nothing after the metrics skip, or ``bound.block_s`` is not a
-        whole number of control periods.
+        When the run leaves nothing after the metrics skip, is too long to hold in
+        memory, ``bound.block_s`` is not a whole number of control periods, or the
+        plant's integration diverges.
     """
     t_start = time.perf_counter()
     period_s = config.runtime.period_s
+    i_max = config.watchdog.i_max_a
     plant = plant_params(config.plant, period_s)
     coarse = plant._replace(substeps=screen_substeps(plant))
     held = plant.substeps + _MAX_STARTS * coarse.substeps
@@ -305,20 +376,10 @@ def compute_bound(
             _check_memory(round(config.excitation.duration_s / period_s), period_s, held)
         motion = make_excitation(config.excitation, period_s)
     n = len(motion.t) - 1
-    skip_s = evaluation_skip_s(config)
-    start = max(0, math.ceil(skip_s * (1.0 / period_s) - 1e-9))
-    if start >= n:
-        raise UsageError(
-            f"a run of {n * period_s:g} s leaves nothing after skipping the first {skip_s:g} s: "
-            "run longer (--duration, excitation.duration_s) or skip less (metrics.skip_s)"
-        )
+    start = _window_start(config, n)
     blocks = block_ticks(config)
-    i_max = config.watchdog.i_max_a
-    bc = config.bound
     _check_memory(n, period_s, held)
-    sos = wk_sos(1.0 / period_s)
-    zdd = np.ascontiguousarray(motion.zdd, dtype=np.float64)
-    exact = PlanObjective(plant, zdd, sos, start, blocks)
+    exact = PlanObjective(plant, motion.zdd, wk_sos(1.0 / period_s), start, blocks)
 
     constants = [c for c in CONSTANT_CURRENTS_A if c <= i_max] or [0.0]
     constant_ms = [exact.mean_square(np.full(n, c)) for c in constants]
@@ -331,47 +392,14 @@ def compute_bound(
     best_index = int(np.argmin(constant_ms))
     best_current = constants[best_index]
     if coarse.substeps < plant.substeps:
-        probe = PlanObjective(coarse, zdd, sos, start, blocks)
+        probe = PlanObjective(coarse, exact.zdd, exact.sos, start, blocks)
         if not all(math.isfinite(probe.mean_square(np.full(n, c))) for c in (0.0, i_max)):
             coarse = plant  # the cheaper step is too long for this plant: search on its own
 
-    delay_ticks = int(math.floor(plant.delay_ticks + 1e-9))
-    starts: list[tuple[str, NDArray[np.float64]]] = [
-        ("0 A", np.zeros(exact.n_blocks)),
-        (f"{i_max:g} A", np.full(exact.n_blocks, i_max)),
-    ]
-    if 0.0 < best_current < i_max:
-        starts.append(("best constant", np.full(exact.n_blocks, best_current)))
-    starts.append(("skyhook", exact.blocks(_skyhook_command(config, motion, delay_ticks))))
-
-    screen = [PlanObjective(coarse, zdd, sos, start, blocks) for _ in starts]
-    threads = workers if workers is not None else (os.cpu_count() or 1)
-    start_fw = [math.sqrt(screen[0].mean_square(screen[0].command(plan))) for _, plan in starts]
-    if bc.screen_iterations > 0:
-        screened = _search_all(screen, starts, i_max, bc.screen_iterations, 0.0, threads)
-    else:
-        screened = [
-            SearchResult(plan, fw, 0, 0) for (_, plan), fw in zip(starts, start_fw, strict=True)
-        ]
-    winner = min(range(len(starts)), key=lambda i: screened[i].fw_rms)
-    searches = list(screened)
-    plan = screened[winner].plan_a
-    if coarse.substeps < plant.substeps:
-        searches.append(
-            minimise_plan(
-                screen[winner],
-                plan,
-                i_max,
-                max_iterations=bc.max_iterations,
-                tolerance=bc.tolerance,
-            )
-        )
-        plan = searches[-1].plan_a
-    searches.append(
-        minimise_plan(exact, plan, i_max, max_iterations=bc.max_iterations, tolerance=bc.tolerance)
-    )
-    plan = searches[-1].plan_a
-    command = exact.command(plan)
+    starts = _start_plans(config, motion, exact, best_current)
+    start_fw = [math.sqrt(exact.mean_square(exact.command(plan))) for _, plan in starts]
+    search = _search(config, exact, coarse, starts, workers or os.cpu_count() or 1)
+    command = exact.command(search.plan_a)
     objective_ms = exact.mean_square(command)
     if not objective_ms <= constant_ms[best_index]:
         # A search can end anywhere; the bound is never worse than a constant current.
@@ -379,10 +407,7 @@ def compute_bound(
         objective_ms = constant_ms[best_index]
 
     trace = play_plan(config, motion, command, label="bound")
-    try:
-        seat, base = trace_metrics(trace, config)
-    except ValueError as exc:
-        raise UsageError(f"{exc}: run longer or skip less (metrics.skip_s)") from exc
+    seat, base = trace_metrics(trace, config)
     constant_case = with_overrides(
         config, {"controller.name": "passive", "controller.passive_current_a": best_current}
     )
@@ -400,10 +425,10 @@ def compute_bound(
         best_constant=best_constant,
         starts=tuple(
             StartResult(name, fw, result.fw_rms, result.iterations)
-            for (name, _), fw, result in zip(starts, start_fw, screened, strict=True)
+            for (name, _), fw, result in zip(starts, start_fw, search.screened, strict=True)
         ),
-        iterations=sum(s.iterations for s in searches),
-        evaluations=sum(s.evaluations for s in searches),
+        iterations=sum(s.iterations for s in search.searches),
+        evaluations=sum(s.evaluations for s in search.searches),
         screen_substeps=coarse.substeps,
         substeps=plant.substeps,
         statistics=plan_statistics(command, start, period_s, i_max),
