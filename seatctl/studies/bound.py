@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from seatctl.comparison import CONSTANT_CURRENTS_A
 from seatctl.config import Config, evaluation_skip_s, with_overrides
@@ -398,7 +399,11 @@ def compute_bound(
 
     starts = _start_plans(config, motion, exact, best_current)
     start_fw = [math.sqrt(exact.mean_square(exact.command(plan))) for _, plan in starts]
-    search = _search(config, exact, coarse, starts, workers or os.cpu_count() or 1)
+    # L-BFGS-B's vector operations are small BLAS calls; a threaded BLAS spends more on
+    # waking its threads than on the work (5x the CPU per iteration, measured), and
+    # competes with the screening threads for the cores.
+    with threadpool_limits(limits=1, user_api="blas"):
+        search = _search(config, exact, coarse, starts, workers or os.cpu_count() or 1)
     command = exact.command(search.plan_a)
     objective_ms = exact.mean_square(command)
     if not objective_ms <= constant_ms[best_index]:
