@@ -77,7 +77,20 @@ def _cpu_seconds(pid: int) -> float:
 def test_sigint_during_the_search_exits_130_promptly_and_writes_no_plan(tmp_path: Path) -> None:
     plan = tmp_path / "plan.csv"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "seatctl.cli", "bound", "--out", str(plan), "--json"],
+        # A search that never counts as converged runs until it is interrupted.
+        [
+            sys.executable,
+            "-m",
+            "seatctl.cli",
+            "bound",
+            "--out",
+            str(plan),
+            "--json",
+            "--set",
+            "bound.tolerance=0",
+            "--set",
+            "bound.max_iterations=100000",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -85,10 +98,10 @@ def test_sigint_during_the_search_exits_130_promptly_and_writes_no_plan(tmp_path
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
-        # Imports and loading the cached kernels take about 1.5 s of CPU; past 6 s the
-        # process is searching (a 60 s case searches for far longer than that).
+        # Imports and loading the cached kernels take about 1.5 s of CPU; past 5 s the
+        # process is searching.
         deadline = time.monotonic() + 300.0
-        while _cpu_seconds(proc.pid) < 6.0:
+        while _cpu_seconds(proc.pid) < 5.0:
             assert proc.poll() is None, proc.communicate()[1]
             assert time.monotonic() < deadline
             time.sleep(0.1)
