@@ -55,6 +55,7 @@ from seatctl.campaign.executors import LocalExecutor
 from seatctl.config import Config, with_overrides
 from seatctl.errors import ConfigError, SeatctlError, UsageError
 from seatctl.keys import METRIC_KEYS
+from seatctl.strict_yaml import parse_yaml
 
 #: Controllers whose delay parameter can be calibrated.
 CALIBRATABLE: tuple[str, ...] = ("abcc", "abcc-paper")
@@ -846,7 +847,8 @@ def set_tau_in_yaml(text: str, tau_s: float) -> str:
         edited text would not read back with the new value and everything else unchanged.
     """
     try:
-        before = yaml.safe_load(text) if text.strip() else {}
+        # Strict: with a key twice the edit could land in the block the reader ignores.
+        before = parse_yaml(text) if text.strip() else {}
     except yaml.YAMLError as exc:
         raise UsageError(f"the config is not valid YAML: {exc}") from exc
     if before is None:

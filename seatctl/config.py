@@ -20,7 +20,9 @@ from typing import Any, TypeVar
 
 import yaml
 
-from seatctl.errors import ConfigError
+from seatctl.errors import ConfigError, InputFileError
+from seatctl.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
+from seatctl.textfile import MAX_YAML_BYTES, read_user_text
 
 #: Hard ceiling of the damper current; the watchdog enforces it whatever the config says.
 I_MAX_HARD_LIMIT_A = 2.0
@@ -493,7 +495,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not key or any(not part for part in key.split(".")):
         raise ConfigError(key or text, "empty key in override", "dotted.key=value")
     try:
-        value = yaml.safe_load(value_text) if value_text.strip() else ""
+        value = parse_yaml(value_text) if value_text.strip() else ""
     except yaml.YAMLError as exc:
         raise ConfigError(key, f"cannot parse value {value_text!r}: {exc}") from exc
     return key.split("."), value
@@ -541,23 +543,40 @@ def resolve_config_path(path: Path) -> Path:
     return path
 
 
-def read_yaml(path: Path) -> dict[str, Any]:
-    """Read a YAML config file into a mapping, refusing anything else."""
+def read_yaml(path: Path, option: str = "--config") -> dict[str, Any]:
+    """Read a YAML config file into a mapping, refusing anything else.
+
+    Parameters
+    ----------
+    path
+        The file (or the name of a packaged config, see :func:`resolve_config_path`).
+    option
+        The command-line option that named it, for error messages (``--params``).
+
+    Raises
+    ------
+    ConfigError
+        Keyed by ``option`` when the file is not a regular UTF-8 file of at most
+        :data:`~seatctl.textfile.MAX_YAML_BYTES`, not valid YAML or not a mapping; keyed
+        by the dotted key when a mapping holds a key twice (with both lines).
+    """
     path = resolve_config_path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(
-            "--config", f"cannot read {path}: {exc.strerror}", "a readable YAML file"
-        ) from exc
+        text = read_user_text(path, max_bytes=MAX_YAML_BYTES, what="a YAML config file")
+    except InputFileError as exc:
+        raise ConfigError(option, f"{path}: {exc.problem}") from exc
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
+    except DuplicateKeyError as exc:
+        raise ConfigError(exc.key_path, f"{exc.problem} in {path}", "each key once") from exc
+    except MergeKeyError as exc:
+        raise ConfigError(exc.key_path, f"{exc.problem} in {path}") from exc
     except yaml.YAMLError as exc:
-        raise ConfigError("--config", f"{path} is not valid YAML: {exc}") from exc
+        raise ConfigError(option, f"{path} is not valid YAML: {exc}") from exc
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError("--config", f"{path} must hold a mapping at the top level")
+        raise ConfigError(option, f"{path} must hold a mapping at the top level")
     return data
 
 

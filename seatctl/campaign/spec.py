@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from seatctl.config import CONTROLLERS, Config, flatten, load_config, with_overrides
-from seatctl.errors import ConfigError, UsageError
+from seatctl.errors import ConfigError, InputFileError, UsageError
 from seatctl.metrics.summary import METRIC_KEYS, Metrics
 
 #: Named axes and the config key each one sets; ``set`` takes dotted keys directly.
@@ -548,12 +548,17 @@ class CampaignSpec:
 def _read_spec(path: Path) -> dict[str, Any]:
     import yaml
 
+    from seatctl.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
+    from seatctl.textfile import MAX_YAML_BYTES, read_user_text
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise UsageError(f"{path}: cannot read the spec: {exc.strerror}") from exc
+        text = read_user_text(path, max_bytes=MAX_YAML_BYTES, what="a YAML spec")
+    except InputFileError as exc:
+        raise UsageError(f"{path}: cannot read the spec: {exc.problem}") from exc
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
+    except (DuplicateKeyError, MergeKeyError) as exc:
+        raise SpecError(exc.key_path, f"{exc.problem} in {path}") from exc
     except yaml.YAMLError as exc:
         raise UsageError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict):

@@ -279,13 +279,10 @@ def write_config(source: str | None, target: Path, tau_s: float) -> Path:
     """
     from seatctl.calibration import set_tau_in_yaml
     from seatctl.config import default_config_path, load_config
-    from seatctl.errors import InputFileError
+    from seatctl.textfile import MAX_YAML_BYTES, read_user_text
 
     src = Path(source) if source is not None else default_config_path()
-    try:
-        text = src.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputFileError(str(src), f"cannot read: {exc.strerror}") from exc
+    text = read_user_text(src, max_bytes=MAX_YAML_BYTES, what="a YAML config file")
     edited = set_tau_in_yaml(text, tau_s)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
     tmp = Path(tmp_name)

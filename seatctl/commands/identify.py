@@ -346,7 +346,7 @@ def _spring_fragment(fit: SpringFit) -> str:
 
 
 def _damper_from_params(path: str, base: DamperConfig) -> DamperConfig:
-    raw = read_yaml(Path(path))
+    raw = read_yaml(Path(path), "--params")
     plant = raw.get("plant")
     section = plant.get("damper") if isinstance(plant, dict) else None
     if not isinstance(section, dict):

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from scipy.signal import savgol_filter
 
 from seatctl.errors import InputFileError
+from seatctl.textfile import read_user_text
 
 #: Default window of the velocity-deriving filter [s].
 VELOCITY_WINDOW_S = 0.02
@@ -176,16 +177,8 @@ def parse_dataset_name(name: str) -> tuple[float, float, float] | None:
 
 
 def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError as exc:
-        raise InputFileError(str(path), "no such file") from exc
-    except IsADirectoryError as exc:
-        raise InputFileError(str(path), "is a directory") from exc
-    except UnicodeDecodeError as exc:
-        raise InputFileError(str(path), "unreadable: not a text file") from exc
-    except OSError as exc:
-        raise InputFileError(str(path), f"unreadable: {exc.strerror}") from exc
+    # No size limit: a long test at a high rate is a big file, and it is what was asked for.
+    return read_user_text(path, what="a force-test text file (CSV or dataset .txt)")
 
 
 def first_data_line(text: str, first_line: int = 1) -> int:

@@ -124,6 +124,9 @@ def load_recording(
         raise InputFileError(str(path), "no such file")
     if p.is_dir():
         raise InputFileError(str(path), "is a directory, not a recording")
+    if not p.is_file():
+        # A FIFO or a device: reading one would block or never end.
+        raise InputFileError(str(path), "not a regular file, not a recording")
     loader = LOADERS.get(p.suffix.lower())
     if loader is None:
         supported = ", ".join(sorted(LOADERS))

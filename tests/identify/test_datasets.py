@@ -132,7 +132,7 @@ def test_unreadable_and_missing_files_exit_2(
     binary = tmp_path / "binary.csv"
     binary.write_bytes(b"\xff\xfe\x00\x81garbage")
     assert main(["identify", "damper", str(binary)]) == 2
-    assert f"{binary}: unreadable" in capsys.readouterr().err
+    assert f"{binary}: is not UTF-8 text" in capsys.readouterr().err
     missing = tmp_path / "absent.csv"
     assert main(["identify", "spring", str(missing)]) == 2
     assert f"{missing}: no such file" in capsys.readouterr().err
