@@ -10,18 +10,19 @@ summary written.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
-from pathlib import Path
 from types import FrameType
-from typing import IO, Any
+from typing import IO, Any, cast
 
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
 from drivers.fakes.target import FakeTarget
 from drivers.speedgoat import parse_address
 from hal import HalError
 from seatctl.commands.common import add_config_options, config_from_args
-from seatctl.errors import InputFileError, SeatctlError, UsageError
+from seatctl.commands.status_file import StatusStream, open_status_file
+from seatctl.errors import SeatctlError, UsageError
 
 
 def register(sub: Any) -> None:
@@ -82,16 +83,21 @@ def run(args: argparse.Namespace) -> int:
         peer = parse_address(args.peer or config.backend.udp.bind, peer_key)
     except HalError as exc:
         raise UsageError(str(exc)) from exc
-    stream: IO[str]
+    if args.thermal_at is not None and not (
+        math.isfinite(args.thermal_at) and args.thermal_at >= 0.0
+    ):
+        raise UsageError(f"--thermal-at must be a time >= 0 s, got {args.thermal_at}")
+    stream: IO[str] = sys.stdout
+    status: StatusStream | None = None
     if args.status_file:
-        path = Path(args.status_file)
-        if not path.parent.is_dir():
-            raise InputFileError(str(path), f"folder '{path.parent}' does not exist")
-        stream = path.open("w", encoding="utf-8")
-    else:
-        stream = sys.stdout
+        status = StatusStream(open_status_file(args.status_file), args.status_file, _no_op)
+        stream = cast(IO[str], status)
     log = EventLog(stream, keep=False)
     target = FakeTarget(config, bind, peer, log, HEARTBEAT_TIMEOUT_S, args.thermal_at)
+    if status is not None:
+        # A status file that stops taking lines stops the target: its log is the record
+        # of what was applied, and a target that cannot keep it must not go on unseen.
+        status.on_failure = target.stop_event.set
 
     def _stop(signum: int, frame: FrameType | None) -> None:
         target.stop_event.set()
@@ -123,4 +129,10 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
         if stream is not sys.stdout:
             stream.close()
+    if status is not None:
+        status.check()
     return 0
+
+
+def _no_op() -> None:
+    pass

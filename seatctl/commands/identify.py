@@ -14,10 +14,17 @@ from typing import Any
 import yaml
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
-from seatctl.config import DamperConfig, build_section, read_yaml, to_dict
-from seatctl.errors import UsageError
+from seatctl.commands.numeric import check_option
+from seatctl.config import I_MAX_HARD_LIMIT_A, DamperConfig, build_section, read_yaml, to_dict
+from seatctl.errors import ConfigError, UsageError
 from seatctl.identify.damper_fit import CURRENT_MODELS, DamperFit, fit_damper
-from seatctl.identify.datasets import VELOCITY_WINDOW_S, ForceTest, expand_paths, load_tests
+from seatctl.identify.datasets import (
+    PHYSICAL_LIMITS,
+    VELOCITY_WINDOW_S,
+    ForceTest,
+    expand_paths,
+    load_tests,
+)
 from seatctl.identify.inverse_check import check_inverse
 from seatctl.identify.spring_fit import SpringFit, fit_spring
 from seatctl.model.damper import damper_params
@@ -203,6 +210,24 @@ def _plot_and_write(
     return plots
 
 
+#: More least-squares starts than this only burn time (each one is a full fit).
+MAX_STARTS = 1000
+
+#: Longest velocity-deriving window [s]: far beyond any useful smoothing of a force test.
+MAX_VELOCITY_WINDOW_S = 10.0
+
+
+def _check_velocity_window(args: argparse.Namespace) -> None:
+    check_option(
+        "--velocity-window",
+        args.velocity_window,
+        0.0,
+        MAX_VELOCITY_WINDOW_S,
+        lo_open=True,
+        unit="s",
+    )
+
+
 def _nrmse_rows(scores: Mapping[str, float]) -> dict[str, str]:
     return {name: f"{100.0 * value:.2f} %" for name, value in scores.items()}
 
@@ -212,8 +237,11 @@ def run_damper(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if args.current is not None and len(expand_paths(args.files)) != 1:
         raise UsageError("--current applies to a single file; give each file a current column")
-    if args.velocity_window <= 0.0:
-        raise UsageError("--velocity-window must be positive")
+    if args.current is not None:
+        check_option("--current", args.current, 0.0, PHYSICAL_LIMITS["current"], unit="A")
+    check_option("--starts", args.starts, 1, MAX_STARTS)
+    check_option("--seed", args.seed, 0, 2**63 - 1)
+    _check_velocity_window(args)
     tests = load_tests(args.files, current_a=args.current, velocity_window_s=args.velocity_window)
     with Progress(args.starts, "identify damper", force=args.progress) as bar:
         fit = fit_damper(
@@ -225,7 +253,14 @@ def run_damper(args: argparse.Namespace) -> int:
             base=config.plant.damper,
             on_start_done=bar.update,
         )
-    fragment = _damper_fragment(fit)
+    try:
+        fragment = _damper_fragment(fit)
+    except ConfigError as exc:
+        # The fit is outside what plant.damper accepts: garbage data or a unit slip.
+        raise UsageError(
+            f"the fitted damper is not a usable plant.damper ({exc}); check the test files' "
+            "units and columns"
+        ) from exc
     plots = _plot_and_write(args, tests, fit, "damper", fragment)
     if args.json:
         print_json(_damper_payload(fit, len(tests), plots, args.out))
@@ -299,8 +334,7 @@ def _damper_payload(
 def run_spring(args: argparse.Namespace) -> int:
     """``identify spring``: fit, print, and optionally plot and write the fragment."""
     config_from_args(args)  # validates --config / --set like every command
-    if args.velocity_window <= 0.0:
-        raise UsageError("--velocity-window must be positive")
+    _check_velocity_window(args)
     tests = load_tests(args.files, require_current=False, velocity_window_s=args.velocity_window)
     with Progress(1, "identify spring", force=args.progress) as bar:
         fit = fit_spring(tests, holdout=args.holdout)
@@ -362,6 +396,13 @@ def run_check_inverse(args: argparse.Namespace) -> int:
     if args.params:
         damper = _damper_from_params(args.params, damper)
     i_max = config.watchdog.i_max_a if args.i_max is None else args.i_max
+    # The check runs at 1 kHz: a stroke above 500 Hz is aliased, and an hour of it is
+    # 3.6 M inverse evaluations; nothing is learnt beyond these.
+    check_option("--i-max", i_max, 0.0, I_MAX_HARD_LIMIT_A, lo_open=True, unit="A")
+    check_option("--amplitude", args.amplitude, 0.0, 1.0, lo_open=True, unit="m")
+    check_option("--frequency", args.frequency, 0.0, 500.0, lo_open=True, unit="Hz")
+    check_option("--duration", args.duration, 0.0, 3600.0, lo_open=True, unit="s")
+    check_option("--velocity-noise", args.velocity_noise, 0.0, 10.0, unit="m/s")
     result = check_inverse(
         damper_params(damper),
         i_max_a=i_max,

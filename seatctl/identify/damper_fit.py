@@ -34,7 +34,7 @@ from scipy.optimize import least_squares
 
 from seatctl.config import DamperConfig, build_section
 from seatctl.errors import UsageError
-from seatctl.identify.datasets import ForceTest
+from seatctl.identify.datasets import FORCE_FLOOR_N, VELOCITY_FLOOR_M_S, ForceTest
 from seatctl.model.damper import DamperParams, damper_force_array
 
 #: The fitted parameters, in :class:`DamperParams` order.
@@ -208,10 +208,12 @@ def parameter_bounds(
     vel = max(float(np.max(np.abs(t.v_m_s))) for t in tests)
     disp = max(float(np.max(np.abs(t.x_m))) for t in tests)
     cur = max(float(np.max(np.abs(t.current_a))) for t in tests)
-    if not vel > 0.0 or not force > 0.0:
+    if not vel > VELOCITY_FLOOR_M_S or not force > FORCE_FLOOR_N:
         raise UsageError("the tests have no motion or no force; nothing to fit")
-    cur = cur if cur > 0.0 else 1.0
-    disp = disp if disp > 0.0 else vel
+    # Floors keep the bounds finite: below a milliampere the current is noise (and a
+    # division by 1e-300 A would overflow), below a micrometre the stroke is.
+    cur = cur if cur > 1e-3 else 1.0
+    disp = disp if disp > 1e-6 else vel
     bounds = {
         "b1": (0.0, 2.0 * force),
         "k1": (0.0, 4.0 * force / cur),
@@ -356,7 +358,13 @@ def fit_damper(
     costs: list[float] = []
     for start in starts:
         theta0 = np.clip([start[n] for n in names], lo, hi)
-        result = least_squares(residual, theta0, bounds=(lo, hi), method="trf", x_scale="jac")
+        try:
+            result = least_squares(residual, theta0, bounds=(lo, hi), method="trf", x_scale="jac")
+        except ValueError as exc:
+            # scipy refuses non-finite residuals; the loaders' limits should make that
+            # impossible, so this names the data rather than showing scipy's traceback.
+            files = ", ".join(t.path for t in fit_tests)
+            raise UsageError(f"the damper fit cannot use these tests ({exc}): {files}") from exc
         cost = 2.0 * float(result.cost)  # scipy's cost is half the sum of squares
         costs.append(cost)
         if best is None or cost < 2.0 * float(best.cost):

@@ -46,6 +46,23 @@ VELOCITY_WINDOW_S = 0.02
 #: Fewer samples than this cannot describe even one loop.
 MIN_SAMPLES = 8
 
+#: Largest magnitude of each column (SI, after unit conversion) that any force test of a
+#: seat damper or spring could hold, with margin: a 10 m stroke, 100 m/s, 10 MN, 100 A,
+#: 30 years of record. Beyond these the file holds garbage or a unit slip (micrometres
+#: read as metres), and the fits' squares would overflow.
+PHYSICAL_LIMITS: dict[str, float] = {
+    "t": 1e9,
+    "x": 10.0,
+    "v": 100.0,
+    "force": 1e7,
+    "current": 100.0,
+}
+
+#: Below these a test has no motion (m, m/s) or no force (N) to fit.
+MOTION_FLOOR_M = 1e-9
+VELOCITY_FLOOR_M_S = 1e-9
+FORCE_FLOOR_N = 1e-6
+
 DATASET_NAME = re.compile(
     r"^(?P<amp>[0-9]+(?:x[0-9]+)?)mm(?P<freq>[0-9]+(?:x[0-9]+)?)Hz"
     r"(?P<cur>[0-9]+(?:x[0-9]+)?)A\.txt$"
@@ -228,6 +245,8 @@ def _check_samples(path: Path, columns: dict[str, NDArray[np.float64]]) -> None:
                 str(path),
                 f"non-finite value (NaN or inf) in column '{name}' at data row {int(bad[0]) + 1}",
             )
+    for name, values in columns.items():
+        _check_magnitude(path, name, values)
     t = columns["t"]
     if t.shape[0] < MIN_SAMPLES:
         raise InputFileError(str(path), f"only {t.shape[0]} samples, need at least {MIN_SAMPLES}")
@@ -237,6 +256,46 @@ def _check_samples(path: Path, columns: dict[str, NDArray[np.float64]]) -> None:
         raise InputFileError(
             str(path), f"time is not strictly increasing at data row {int(bad[0]) + 2}"
         )
+
+
+def _check_magnitude(path: Path, name: str, values: NDArray[np.float64]) -> None:
+    limit = PHYSICAL_LIMITS.get(name)
+    if limit is None or values.size == 0:
+        return
+    worst = int(np.argmax(np.abs(values)))
+    if abs(values[worst]) > limit:
+        unit = _UNIT_SPELLING[name][0]
+        raise InputFileError(
+            str(path),
+            f"column '{name}' holds {values[worst]:.6g} {unit} at data row {worst + 1}, beyond "
+            f"any force test (|{name}| <= {limit:g} {unit}); check the column's unit "
+            f"(e.g. '{name} [{_UNIT_SPELLING[name][-1]}]')",
+        )
+
+
+def _check_test(test: ForceTest) -> ForceTest:
+    """Refuse a test that a fit cannot use: no force variation, or no motion at all."""
+    # A derived velocity, and a current from --current or the file name, as well.
+    for name, values in (("v", test.v_m_s), ("current", test.current_a)):
+        if not np.all(np.isfinite(values)):
+            raise InputFileError(test.path, f"non-finite {name} (NaN or inf)")
+        _check_magnitude(Path(test.path), name, values)
+    if not test.force_pp_n > FORCE_FLOOR_N:
+        raise InputFileError(
+            test.path,
+            f"the force is constant ({float(test.force_n[0]):g} N throughout): nothing to fit "
+            "(and no peak-to-peak force to score a fit against); check the force column",
+        )
+    moving = float(np.ptp(test.x_m)) > MOTION_FLOOR_M or (
+        float(np.max(np.abs(test.v_m_s))) > VELOCITY_FLOOR_M_S
+    )
+    if not moving:
+        raise InputFileError(
+            test.path,
+            f"no motion: displacement varies by less than {MOTION_FLOOR_M:g} m and velocity "
+            f"stays below {VELOCITY_FLOOR_M_S:g} m/s; nothing to fit",
+        )
+    return test
 
 
 def _delimiter(header: str) -> str | None:
@@ -329,15 +388,17 @@ def load_csv(
     velocity = (
         derive_velocity(columns["t"], columns["x"], velocity_window_s) if derived else columns["v"]
     )
-    return ForceTest(
-        name=path.name,
-        path=str(path),
-        t_s=columns["t"],
-        x_m=columns["x"],
-        v_m_s=velocity,
-        force_n=columns["force"],
-        current_a=current,
-        velocity_derived=derived,
+    return _check_test(
+        ForceTest(
+            name=path.name,
+            path=str(path),
+            t_s=columns["t"],
+            x_m=columns["x"],
+            v_m_s=velocity,
+            force_n=columns["force"],
+            current_a=current,
+            velocity_derived=derived,
+        )
     )
 
 
@@ -368,16 +429,18 @@ def load_dataset_file(path: str | Path) -> ForceTest:
         "force": data[:, 3],
     }
     _check_samples(path, columns)
-    return ForceTest(
-        name=path.name,
-        path=str(path),
-        t_s=columns["t"],
-        x_m=columns["x"],
-        v_m_s=columns["v"],
-        force_n=columns["force"],
-        current_a=np.full(data.shape[0], current_a),
-        amplitude_m=amplitude_m,
-        frequency_hz=frequency_hz,
+    return _check_test(
+        ForceTest(
+            name=path.name,
+            path=str(path),
+            t_s=columns["t"],
+            x_m=columns["x"],
+            v_m_s=columns["v"],
+            force_n=columns["force"],
+            current_a=np.full(data.shape[0], current_a),
+            amplitude_m=amplitude_m,
+            frequency_hz=frequency_hz,
+        )
     )
 
 

@@ -120,8 +120,12 @@ def fit_spring(tests: Sequence[ForceTest], *, holdout: Sequence[str] = ()) -> Sp
     # test below would call a well-posed problem singular.
     scale = np.max(np.abs(design), axis=0)
     scale[scale == 0.0] = 1.0
-    solution, _, rank, _ = np.linalg.lstsq(design / scale, target, rcond=None)
-    if rank < design.shape[1]:
+    try:
+        solution, _, rank, _ = np.linalg.lstsq(design / scale, target, rcond=None)
+    except np.linalg.LinAlgError as exc:
+        files = ", ".join(t.path for t in fit_tests)
+        raise UsageError(f"the spring fit cannot use these tests ({exc}): {files}") from exc
+    if rank < design.shape[1] or not np.all(np.isfinite(solution)):
         raise UsageError(
             "the spring tests cannot determine K1..K4 and C_r (need motion over a range of "
             "displacements and velocities)"
