@@ -9,10 +9,12 @@ import argparse
 import math
 from typing import Any
 
+import numpy as np
+
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.errors import InputFileError
-from seatctl.metrics.loading import load_recording
-from seatctl.metrics.summary import UNITS, compute_metrics
+from seatctl.metrics.loading import Recording, load_recording
+from seatctl.metrics.summary import UNITS, NonFiniteMetricError, compute_metrics
 
 
 def _positive_hz(text: str) -> float:
@@ -63,6 +65,23 @@ def register(sub: Any) -> None:
     parser.set_defaults(handler=run)
 
 
+def _overflow_error(rec: Recording, exc: NonFiniteMetricError) -> InputFileError:
+    """Name the file's column whose values are too large, and the largest of them."""
+    channels = {
+        "acc_seat": (rec.seat_column, rec.acc_seat),
+        "acc_base": (rec.base_column, rec.acc_base),
+        "rel_disp": ("rel_disp", rec.rel_disp),
+        "current": (rec.current_column, rec.current),
+    }
+    column, values = channels.get(exc.channel, (exc.channel, None))
+    largest = f", largest |value| {float(np.max(np.abs(values))):.3g}" if values is not None else ""
+    return InputFileError(
+        rec.path,
+        f"column '{column or exc.channel}': values too large, {exc.metric} is not a finite "
+        f"number (non-finite result{largest}); metrics need physical values in SI units",
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Load the recording the arguments name, compute its metrics and print them."""
     extra = [] if args.skip is None else [f"metrics.skip_s={args.skip!r}"]
@@ -75,16 +94,20 @@ def run(args: argparse.Namespace) -> int:
             f"record is {rec.duration_s:g} s long, nothing is left after skipping the first "
             f"{skip_s:g} s (--skip)",
         )
-    metrics = compute_metrics(
-        rec.acc_seat,
-        rec.fs_hz,
-        acc_base=rec.acc_base,
-        rel_disp=rec.rel_disp,
-        current=rec.current,
-        skip_s=skip_s,
-        mtvv_window_s=config.metrics.mtvv_window_s,
-        t0_s=rec.t0_s,
-    )
+    try:
+        metrics = compute_metrics(
+            rec.acc_seat,
+            rec.fs_hz,
+            acc_base=rec.acc_base,
+            rel_disp=rec.rel_disp,
+            current=rec.current,
+            skip_s=skip_s,
+            mtvv_window_s=config.metrics.mtvv_window_s,
+            t0_s=rec.t0_s,
+            refuse_overflow=True,
+        )
+    except NonFiniteMetricError as exc:
+        raise _overflow_error(rec, exc) from exc
     values = metrics.to_dict()
     if args.json:
         payload: dict[str, Any] = dict(values)

@@ -144,11 +144,12 @@ def crest_factor(acc_w: ArrayLike) -> float:
     Returns
     -------
     float
-        Dimensionless; NaN for an all-zero signal.
+        Dimensionless; NaN for an all-zero signal, and for one whose r.m.s. overflowed
+        (never the 0 that max / inf would give).
     """
     a = _samples(acc_w)
     level = rms(a)
-    return float(np.max(np.abs(a))) / level if level > 0.0 else math.nan
+    return float(np.max(np.abs(a))) / level if 0.0 < level < math.inf else math.nan
 
 
 def peak_to_peak(x: ArrayLike) -> float:

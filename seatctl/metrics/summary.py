@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from seatctl.errors import SeatctlError
 from seatctl.keys import METRIC_KEYS as METRIC_KEYS  # re-exported: callers import it here
 from seatctl.metrics.comfort import (
     crest_factor,
@@ -95,6 +98,44 @@ class Metrics:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
+class NonFiniteMetricError(SeatctlError):
+    """A metric of finite samples is not a finite number: the samples are too large for it
+    (their squares or fourth powers overflow).
+
+    Parameters
+    ----------
+    channel
+        The input channel (``acc_seat``, ``acc_base``, ``rel_disp``, ``current``).
+    metric
+        The metric, or the step (``Wk weighting``), that overflowed.
+    """
+
+    def __init__(self, channel: str, metric: str) -> None:
+        self.channel = channel
+        self.metric = metric
+        super().__init__(
+            f"{channel}: values too large, {metric} is not a finite number (non-finite result)"
+        )
+
+
+_T = TypeVar("_T", float, tuple[float, float], NDArray[np.float64])
+
+
+def _checked(channel: str, metric: str, strict: bool, fn: Callable[[], _T]) -> _T:
+    """``fn()``, or, when ``strict``, ``fn()`` with overflow and invalid operations raised and
+    an infinite result refused: a metric that overflowed must not print as null or 0."""
+    if not strict:
+        return fn()
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            value = fn()
+    except FloatingPointError:
+        raise NonFiniteMetricError(channel, metric) from None
+    if np.any(np.isinf(value)):
+        raise NonFiniteMetricError(channel, metric)
+    return value
+
+
 def _channel(name: str, values: ArrayLike | None, n: int, start: int) -> NDArray[np.float64] | None:
     if values is None:
         return None
@@ -114,6 +155,7 @@ def compute_metrics(
     skip_s: float = 2.0,
     mtvv_window_s: float = 1.0,
     t0_s: float = 0.0,
+    refuse_overflow: bool = False,
 ) -> Metrics:
     """Compute the metrics set of one record (DESIGN §7; ISO 2631-1:1997, 6).
 
@@ -139,6 +181,11 @@ def compute_metrics(
         Running r.m.s. integration time for MTVV, s.
     t0_s
         Time of the first sample, s; the window is reported on this clock.
+    refuse_overflow
+        Raise :class:`NonFiniteMetricError` when a metric overflows (samples so large that
+        their squares or fourth powers are not finite), instead of returning inf, NaN or
+        a crest factor of 0. For a recording a user gives; a run's own summary keeps
+        whatever it can compute.
 
     Returns
     -------
@@ -150,6 +197,8 @@ def compute_metrics(
     ------
     ValueError
         When the evaluation window is empty or a channel's length differs.
+    NonFiniteMetricError
+        With ``refuse_overflow``, naming the channel and the metric that overflowed.
     """
     if not (math.isfinite(fs_hz) and fs_hz > 0.0):
         raise ValueError(f"sample rate must be a positive number, got {fs_hz!r}")
@@ -165,27 +214,43 @@ def compute_metrics(
     base = _channel("acc_base", acc_base, n, 0)
     rd = _channel("rel_disp", rel_disp, n, start)
     cur = _channel("current", current, n, start)
+    strict = refuse_overflow
 
-    seat_w = apply_wk(seat, fs_hz)[start:]
+    def check(channel: str, metric: str, fn: Callable[[], _T]) -> _T:
+        return _checked(channel, metric, strict, fn)
+
+    seat_w = check("acc_seat", "the Wk weighting", lambda: apply_wk(seat, fs_hz))[start:]
     seat_win = seat[start:]
-    seat_fw = fw_rms(seat_w)
+    seat_fw = check("acc_seat", "fw_rms", lambda: fw_rms(seat_w))
     if base is None:
         seat_ratio = math.nan
     else:
-        base_fw = fw_rms(apply_wk(base, fs_hz)[start:])
+        base_w = check("acc_base", "the Wk weighting", lambda: apply_wk(base, fs_hz))
+        base_fw = check("acc_base", "fw_rms", lambda: fw_rms(base_w[start:]))
         seat_ratio = seat_fw / base_fw if base_fw > 0.0 else math.nan
-    dom_hz, dom_amp = dominant_frequency_amplitude(seat_win, fs_hz)
+    dom_hz, dom_amp = check(
+        "acc_seat", "the dominant frequency", lambda: dominant_frequency_amplitude(seat_win, fs_hz)
+    )
+    seat_vdv = check("acc_seat", "vdv", lambda: vdv(seat_w, fs_hz))
+    seat_mtvv = check("acc_seat", "mtvv", lambda: mtvv(seat_w, fs_hz, mtvv_window_s))
+    seat_crest = check("acc_seat", "crest", lambda: crest_factor(seat_w))
+    seat_pp = check("acc_seat", "acc_pp", lambda: peak_to_peak(seat_win))
+    rms_rd = check("rel_disp", "rms_rd", lambda: rms(rd)) if rd is not None else math.nan
+    rd_pp = check("rel_disp", "rd_pp", lambda: peak_to_peak(rd)) if rd is not None else math.nan
+    i_mean = (
+        check("current", "i_mean", lambda: float(np.mean(cur))) if cur is not None else math.nan
+    )
     return Metrics(
         fw_rms=seat_fw,
-        vdv=vdv(seat_w, fs_hz),
-        mtvv=mtvv(seat_w, fs_hz, mtvv_window_s),
-        crest=crest_factor(seat_w),
-        rms_rd=rms(rd) if rd is not None else math.nan,
-        acc_pp=peak_to_peak(seat_win),
-        rd_pp=peak_to_peak(rd) if rd is not None else math.nan,
+        vdv=seat_vdv,
+        mtvv=seat_mtvv,
+        crest=seat_crest,
+        rms_rd=rms_rd,
+        acc_pp=seat_pp,
+        rd_pp=rd_pp,
         acc_peak=float(np.max(np.abs(seat_win))),
         seat=seat_ratio,
-        i_mean=float(np.mean(cur)) if cur is not None else math.nan,
+        i_mean=i_mean,
         window_start_s=t0_s + start / fs_hz,
         window_end_s=t0_s + n / fs_hz,
         dominant_hz=dom_hz,
