@@ -82,26 +82,31 @@ class GeometryConfig:
 class SpringConfig:
     """Air spring, modified Kelvin-Voigt model, axial (paper eq. 9)."""
 
-    k1_n_m: float = fld(68.9e3, lo=0.0)
-    k2_n_m2: float = fld(50.1e3)
-    k3_n_m3: float = fld(8782.4e3)
-    k4_n: float = fld(35.0, doc="static preload; balances the weight, not in the dynamics")
-    c_r_ns_m: float = fld(500.0, lo=0.0)
+    k1_n_m: float = fld(68.9e3, lo=0.0, hi=1e7)
+    k2_n_m2: float = fld(50.1e3, lo=-1e8, hi=1e8)
+    k3_n_m3: float = fld(8782.4e3, lo=-1e10, hi=1e10)
+    k4_n: float = fld(
+        35.0, lo=-1e5, hi=1e5, doc="static preload; balances the weight, not in the dynamics"
+    )
+    c_r_ns_m: float = fld(500.0, lo=0.0, hi=1e6)
 
 
 @section
 class DamperConfig:
     """MR damper hyperbolic-tangent model, axial (paper eq. 5-8; DESIGN.md 4.3)."""
 
-    b1: float = fld(100.0, doc="N, tanh (friction-like) force at 0 A")
-    k1: float = fld(446.6, doc="N/A, tanh force per ampere")
-    b2: float = fld(1078.6, doc="N s/m, viscous coefficient at 0 A")
-    k2: float = fld(223.3, doc="N s/(m A), viscous coefficient per ampere")
-    alpha3: float = fld(30.0, lo=0.0, lo_open=True, doc="s/m, tanh steepness")
-    k: float = fld(3.0, lo=0.0, doc="1/s, displacement weight in n = v + k x")
-    f0: float = fld(5.0, doc="N, force offset")
+    # A damper dissipates: no coefficient is negative (identify damper fits them >= 0).
+    # The upper bounds are 100 times a heavy-vehicle MR damper's; what the simulator
+    # can integrate at its step is checked on the whole config (config_stability).
+    b1: float = fld(100.0, lo=0.0, hi=1e5, doc="N, tanh (friction-like) force at 0 A")
+    k1: float = fld(446.6, lo=0.0, hi=1e5, doc="N/A, tanh force per ampere")
+    b2: float = fld(1078.6, lo=0.0, hi=1e6, doc="N s/m, viscous coefficient at 0 A")
+    k2: float = fld(223.3, lo=0.0, hi=1e6, doc="N s/(m A), viscous coefficient per ampere")
+    alpha3: float = fld(30.0, lo=0.0, lo_open=True, hi=1e4, doc="s/m, tanh steepness")
+    k: float = fld(3.0, lo=0.0, hi=1e4, doc="1/s, displacement weight in n = v + k x")
+    f0: float = fld(5.0, lo=-1e5, hi=1e5, doc="N, force offset")
     inverse_guard: float = fld(
-        1.0, lo=0.0, lo_open=True, doc="N/A; |k1 m + k2 n| below this gives 0 A"
+        1.0, lo=0.0, lo_open=True, hi=1e5, doc="N/A; |k1 m + k2 n| below this gives 0 A"
     )
 
 
@@ -122,13 +127,15 @@ class PlantConfig:
 class SensorsConfig:
     """Simulated sensor model: seeded white noise, bias and quantisation (DESIGN.md 4.5)."""
 
-    noise_acc_seat_m_s2: float = fld(0.02, lo=0.0)
-    noise_acc_base_m_s2: float = fld(0.02, lo=0.0)
-    noise_rel_disp_m: float = fld(0.05e-3, lo=0.0)
-    bias_acc_seat_m_s2: float = fld(0.0)
-    bias_acc_base_m_s2: float = fld(0.0)
-    quant_acc_m_s2: float = fld(0.0, lo=0.0, doc="0 = no quantisation")
-    quant_rel_disp_m: float = fld(0.0, lo=0.0, doc="0 = no quantisation")
+    # Up to twice the watchdog's default acceleration limit and the whole stroke: a
+    # sensor worse than that is no sensor.
+    noise_acc_seat_m_s2: float = fld(0.02, lo=0.0, hi=100.0)
+    noise_acc_base_m_s2: float = fld(0.02, lo=0.0, hi=100.0)
+    noise_rel_disp_m: float = fld(0.05e-3, lo=0.0, hi=0.1)
+    bias_acc_seat_m_s2: float = fld(0.0, lo=-100.0, hi=100.0)
+    bias_acc_base_m_s2: float = fld(0.0, lo=-100.0, hi=100.0)
+    quant_acc_m_s2: float = fld(0.0, lo=0.0, hi=100.0, doc="0 = no quantisation")
+    quant_rel_disp_m: float = fld(0.0, lo=0.0, hi=0.1, doc="0 = no quantisation")
     seed: int = fld(-1, lo=-1, doc="noise seed; -1 derives it from excitation.seed")
 
 
@@ -157,39 +164,57 @@ class ControllerConfig:
     i_min_a: float = fld(
         0.2, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="bias current of the backstepping laws"
     )
-    k1: float = fld(30.0, lo=0.0, lo_open=True, doc="paper: 10")
-    k2: float = fld(30.0, lo=0.0, lo_open=True, doc="paper: 10")
-    r: float = fld(0.001, lo=0.0, doc="adaptation gain")
-    mass_min_kg: float = fld(50.0, lo=1.0)
-    mass_max_kg: float = fld(110.0, lo=1.0)
-    mass_init_kg: float = fld(80.0, lo=1.0)
+    # Gains: 50 times the tune search's top (200), 1000 times the paper's 10; the law's
+    # forces stay finite and the inverse model clamps what it asks for.
+    k1: float = fld(30.0, lo=0.0, lo_open=True, hi=1e4, doc="paper: 10")
+    k2: float = fld(30.0, lo=0.0, lo_open=True, hi=1e4, doc="paper: 10")
+    r: float = fld(0.001, lo=0.0, hi=10.0, doc="adaptation gain")
+    mass_min_kg: float = fld(50.0, lo=1.0, hi=1000.0)
+    mass_max_kg: float = fld(110.0, lo=1.0, hi=1000.0)
+    mass_init_kg: float = fld(80.0, lo=1.0, hi=1000.0)
     tau_c_s: float = fld(0.100, lo=0.0, hi=0.5, doc="compensator window tau_c; paper: 0.04")
     backoff_start_hz: float = fld(
-        3.5, lo=0.0, lo_open=True, doc="abcc: relative-motion frequency where it backs off"
+        3.5,
+        lo=0.0,
+        lo_open=True,
+        hi=5000.0,
+        doc="abcc: relative-motion frequency where it backs off; <= Nyquist of the tick",
     )
     backoff_end_hz: float = fld(
-        5.0, lo=0.0, lo_open=True, doc="abcc: frequency at which it has backed off to 0 A"
+        5.0,
+        lo=0.0,
+        lo_open=True,
+        hi=5000.0,
+        doc="abcc: frequency at which it has backed off to 0 A; <= Nyquist of the tick",
     )
-    backoff_window_s: float = fld(1.0, lo=0.01, doc="abcc: averaging time of that frequency")
+    backoff_window_s: float = fld(
+        1.0, lo=0.01, hi=100.0, doc="abcc: averaging time of that frequency"
+    )
     predict_filter_hz: float = fld(
         100.0, lo=0.1, hi=1e6, doc="abcc: low-pass of the accelerations it predicts with"
     )
+    # 1e6 A/s takes 2 A away within two microseconds: no limit at any tick rate.
     release_rate_a_s: float = fld(
-        12.0, lo=0.0, doc="abcc: fastest fall of its current in A/s while not backed off; 0 = off"
+        12.0,
+        lo=0.0,
+        hi=1e6,
+        doc="abcc: fastest fall of its current in A/s while not backed off; 0 = off",
     )
     release_rate_backoff_a_s: float = fld(
-        100.0, lo=0.0, doc="abcc: added to release_rate_a_s in proportion to the back-off"
+        100.0, lo=0.0, hi=1e6, doc="abcc: added to release_rate_a_s in proportion to the back-off"
     )
-    l1: float = fld(0.05, lo=0.0)
-    l2: float = fld(0.03, lo=0.0, lo_open=True)
-    n1: float = fld(0.005, lo=0.0)
-    n2: float = fld(0.02, lo=0.0, lo_open=True)
-    d1: float = fld(200.0, lo=0.0, lo_open=True)
-    d2: float = fld(200.0, lo=0.0, lo_open=True)
-    c1: float = fld(0.02, lo=0.0)
-    c2: float = fld(0.1, lo=0.0)
-    eps10_hz: float = fld(0.3, lo=0.0, lo_open=True, doc="paper: 1.0")
-    eps20_hz: float = fld(2.0, lo=0.0, lo_open=True)
+    # Reference model (paper 3.1): dead bands and scales of the seat stroke, rates and
+    # cut-offs; whether they suit the tick is checked on the whole config.
+    l1: float = fld(0.05, lo=0.0, hi=1.0)
+    l2: float = fld(0.03, lo=1e-3, hi=1.0)
+    n1: float = fld(0.005, lo=0.0, hi=1.0)
+    n2: float = fld(0.02, lo=1e-3, hi=1.0)
+    d1: float = fld(200.0, lo=0.0, lo_open=True, hi=1e4)
+    d2: float = fld(200.0, lo=0.0, lo_open=True, hi=1e4)
+    c1: float = fld(0.02, lo=0.0, hi=1e3)
+    c2: float = fld(0.1, lo=0.0, hi=1e3)
+    eps10_hz: float = fld(0.3, lo=0.0, lo_open=True, hi=100.0, doc="paper: 1.0")
+    eps20_hz: float = fld(2.0, lo=0.0, lo_open=True, hi=100.0)
 
     def validate(self, prefix: str) -> None:
         if not self.mass_min_kg < self.mass_max_kg:
@@ -238,9 +263,9 @@ class ExcitationConfig:
     sweep_start_hz: float = fld(0.1, lo=0.0, lo_open=True, hi=100.0)
     sweep_end_hz: float = fld(5.0, lo=0.0, lo_open=True, hi=100.0)
     bump_height_m: float = fld(0.010, lo=0.0, hi=0.2)
-    bump_start_s: float = fld(1.38, lo=0.0)
-    bump_width_s: float = fld(0.40, lo=0.0, lo_open=True)
-    taper_s: float = fld(0.5, lo=0.0, doc="cosine taper at each end of random signals")
+    bump_start_s: float = fld(1.38, lo=0.0, hi=86400.0)
+    bump_width_s: float = fld(0.40, lo=0.0, lo_open=True, hi=86400.0)
+    taper_s: float = fld(0.5, lo=0.0, hi=86400.0, doc="cosine taper at each end of random signals")
 
     def validate(self, prefix: str) -> None:
         if self.name.startswith("file:"):
@@ -256,8 +281,8 @@ class ExcitationConfig:
 class MetricsConfig:
     """Evaluation window and metric options (DESIGN.md 7)."""
 
-    skip_s: float = fld(2.0, lo=0.0, doc="start-up transient left out of every metric")
-    mtvv_window_s: float = fld(1.0, lo=0.0, lo_open=True)
+    skip_s: float = fld(2.0, lo=0.0, hi=86400.0, doc="start-up transient left out of every metric")
+    mtvv_window_s: float = fld(1.0, lo=0.0, lo_open=True, hi=3600.0)
 
 
 @section
@@ -360,6 +385,12 @@ class Config:
     runtime: RuntimeConfig = fld(RuntimeConfig())
     recorder: RecorderConfig = fld(RecorderConfig())
     backend: BackendConfig = fld(BackendConfig())
+
+    def validate(self, prefix: str) -> None:
+        # Rates against time steps need keys of several sections at once.
+        from seatctl.config_stability import check_step_stability
+
+        check_step_stability(self)
 
 
 DEFAULT_CONFIG_NAME = "paper.yaml"
