@@ -306,6 +306,10 @@ class CalibrationResult:
 # -- the grid ------------------------------------------------------------------------
 
 
+#: Most tau_c values one sweep may ask for (500 s of tau at 1 ms ticks; each is a run).
+MAX_TAU_POINTS = 500_000
+
+
 def tau_grid(tau_min_s: float, tau_max_s: float, step_s: float, period_s: float) -> list[float]:
     """The tau_c values from ``tau_min_s`` to ``tau_max_s`` every ``step_s``, in whole ticks.
 
@@ -324,6 +328,12 @@ def tau_grid(tau_min_s: float, tau_max_s: float, step_s: float, period_s: float)
     if not (math.isfinite(step_s) and step_s > 0.0):
         raise UsageError(f"--tau-step must be positive, got {step_s}")
     n = math.floor((tau_max_s - tau_min_s) / step_s + 1e-9) + 1
+    if n > MAX_TAU_POINTS:
+        raise UsageError(
+            f"--tau-step {step_s:g} s gives {n} values from {tau_min_s:g} to {tau_max_s:g} s "
+            f"(at most {MAX_TAU_POINTS}); the compensator only has whole ticks of "
+            f"{period_s:g} s"
+        )
     ticks = sorted({_ticks(tau_min_s + i * step_s, period_s) for i in range(n)})
     return [_tau_of(k, period_s) for k in ticks]
 

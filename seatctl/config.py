@@ -67,9 +67,9 @@ def section(cls: type[T]) -> type[T]:
 class GeometryConfig:
     """Scissor geometry at static equilibrium (paper Table 1)."""
 
-    l_bc_m: float = fld(0.33, lo=0.0, lo_open=True)
-    l_bf_m: float = fld(0.14, lo=0.0, lo_open=True)
-    l_be_m: float = fld(0.21, lo=0.0, lo_open=True)
+    l_bc_m: float = fld(0.33, lo=0.0, lo_open=True, hi=10.0)
+    l_bf_m: float = fld(0.14, lo=0.0, lo_open=True, hi=10.0)
+    l_be_m: float = fld(0.21, lo=0.0, lo_open=True, hi=10.0)
     alpha_deg: float = fld(35.26, lo=0.0, hi=89.0)
     beta_deg: float = fld(81.24, lo=0.0, hi=180.0)
     gamma_deg: float = fld(39.60, lo=0.0, hi=180.0)
@@ -292,8 +292,8 @@ class WatchdogConfig:
     i_max_a: float = fld(2.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="never above 2.0 A")
     stale_ticks: int = fld(5, lo=1, hi=1000)
     rearm_ticks: int = fld(20, lo=1, hi=100000)
-    acc_limit_m_s2: float = fld(50.0, lo=0.0, lo_open=True)
-    rel_disp_limit_m: float = fld(0.075, lo=0.0, lo_open=True, doc="seat stroke, each way")
+    acc_limit_m_s2: float = fld(50.0, lo=0.0, lo_open=True, hi=1000.0, doc="up to 100 g")
+    rel_disp_limit_m: float = fld(0.075, lo=0.0, lo_open=True, hi=1.0, doc="seat stroke, each way")
     overrun_limit: int = fld(10, lo=1, hi=100000, doc="consecutive overruns to safe state")
 
 
@@ -309,7 +309,7 @@ class RuntimeConfig:
     cpu: int = fld(-1, lo=-1, doc="CPU to pin the loop to; -1 = any")
     lock_memory: bool = fld(False)
     freeze_gc: bool = fld(True)
-    status_interval_s: float = fld(5.0, lo=0.1)
+    status_interval_s: float = fld(5.0, lo=0.1, hi=86400.0)
     input_timeout_s: float = fld(0.005, lo=1e-4, hi=1.0, doc="input pacing: sample timeout")
 
 
@@ -597,7 +597,7 @@ def read_yaml(path: Path, option: str = "--config") -> dict[str, Any]:
     except InputFileError as exc:
         raise ConfigError(option, f"{path}: {exc.problem}") from exc
     try:
-        data = parse_yaml(text)
+        data = parse_yaml(text, str(path))
     except DuplicateKeyError as exc:
         raise ConfigError(exc.key_path, f"{exc.problem} in {path}", "each key once") from exc
     except MergeKeyError as exc:

@@ -14,6 +14,7 @@ they cannot hide a key.
 
 from __future__ import annotations
 
+import io
 from typing import Any
 
 import yaml
@@ -140,13 +141,24 @@ class StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def parse_yaml(text: str) -> Any:
+class _NamedText(io.StringIO):
+    """Text with a ``name``, which PyYAML puts in its error marks instead of
+    ``<unicode string>``."""
+
+    def __init__(self, text: str, name: str) -> None:
+        super().__init__(text)
+        self.name = name
+
+
+def parse_yaml(text: str, source: str | None = None) -> Any:
     """Parse one YAML document with :class:`StrictLoader`.
 
     Parameters
     ----------
     text
         The document.
+    source
+        Where it came from (a file name), shown in PyYAML's error messages.
 
     Returns
     -------
@@ -159,4 +171,5 @@ def parse_yaml(text: str) -> Any:
     yaml.YAMLError
         Invalid YAML, or :class:`DuplicateKeyError` / :class:`MergeKeyError`.
     """
-    return yaml.load(text, Loader=StrictLoader)  # a SafeLoader subclass: no object tags
+    stream: str | io.StringIO = text if source is None else _NamedText(text, source)
+    return yaml.load(stream, Loader=StrictLoader)  # a SafeLoader subclass: no object tags

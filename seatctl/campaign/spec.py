@@ -556,7 +556,7 @@ def _read_spec(path: Path) -> dict[str, Any]:
     except InputFileError as exc:
         raise UsageError(f"{path}: cannot read the spec: {exc.problem}") from exc
     try:
-        data = parse_yaml(text)
+        data = parse_yaml(text, str(path))
     except (DuplicateKeyError, MergeKeyError) as exc:
         raise SpecError(exc.key_path, f"{exc.problem} in {path}") from exc
     except yaml.YAMLError as exc:

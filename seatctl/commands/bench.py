@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 from dataclasses import asdict
 from typing import Any
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json
+from seatctl.commands.numeric import check_option
 
 
 def register(sub: Any) -> None:
@@ -37,6 +39,10 @@ def register(sub: Any) -> None:
     p.set_defaults(handler=run)
 
 
+#: Busy-loop load processes allowed per CPU.
+MAX_LOAD_PER_CPU = 4
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl bench``."""
     from seatctl.errors import UsageError
@@ -45,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--repeats must be at least 1")
     if not args.latency_s > 0:
         raise UsageError("--latency-s must be positive")
-    if args.load < 0:
-        raise UsageError("--load must be 0 or more")
+    check_option("--latency-s", args.latency_s, 0.0, 86400.0, lo_open=True, unit="s")
+    # Each load process is a busy loop: more than a few per CPU only starves the machine.
+    check_option("--load", args.load, 0, MAX_LOAD_PER_CPU * (os.cpu_count() or 1))
     config = config_from_args(args)
     payload: dict[str, Any] = {}
     if args.latency:

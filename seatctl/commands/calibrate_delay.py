@@ -177,6 +177,8 @@ def run(args: argparse.Namespace) -> int:
         compensated_delay_s,
         tau_grid,
     )
+    from seatctl.commands.numeric import check_option
+    from seatctl.commands.outputs import check_output_file, prepare_output_dir
     from seatctl.errors import ConfigError
     from seatctl.progress import Progress
 
@@ -188,20 +190,18 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
-    plot_dir = Path(args.plot) if args.plot else None
-    if plot_dir is not None and plot_dir.exists() and not plot_dir.is_dir():
-        raise UsageError(f"--plot {plot_dir}: exists and is not a directory")
-    target = Path(args.write_config) if args.write_config else None
-    if target is not None and not target.parent.is_dir():
-        raise UsageError(f"--write-config {target}: folder '{target.parent}' does not exist")
+    plot_dir = prepare_output_dir("--plot", args.plot) if args.plot else None
+    target = check_output_file("--write-config", args.write_config) if args.write_config else None
+    check_option("--refine-step", args.refine_step, 0.0, 0.5, unit="s")
+    check_option("--pause", args.pause, 0.0, 3600.0, unit="s")
     acc_w, disp_w = parse_weights(args.weights)
     score = Score(acc_w, disp_w, args.acc_metric, args.disp_metric)
     period_s = config.runtime.period_s
-    grid = tau_grid(args.tau_min, args.tau_max, args.tau_step, period_s)
     if args.tau_max > 0.5:
         raise ConfigError(
             "controller.tau_c_s", f"--tau-max {args.tau_max} is out of range", "0 to 0.5"
         )
+    grid = tau_grid(args.tau_min, args.tau_max, args.tau_step, period_s)
 
     on_rig = args.sequential or config.backend.name != "sim"
     if on_rig:
@@ -284,7 +284,10 @@ def write_config(source: str | None, target: Path, tau_s: float) -> Path:
     src = Path(source) if source is not None else default_config_path()
     text = read_user_text(src, max_bytes=MAX_YAML_BYTES, what="a YAML config file")
     edited = set_tau_in_yaml(text, tau_s)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    except OSError as exc:
+        raise UsageError(f"--write-config {target}: cannot write ({exc.strerror})") from None
     tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
@@ -293,6 +296,8 @@ def write_config(source: str | None, target: Path, tau_s: float) -> Path:
         if target.exists():
             os.chmod(tmp, target.stat().st_mode & 0o7777)
         os.replace(tmp, target)
+    except OSError as exc:
+        raise UsageError(f"--write-config {target}: cannot write ({exc.strerror})") from None
     finally:
         tmp.unlink(missing_ok=True)
     return target

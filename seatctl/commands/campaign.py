@@ -9,6 +9,8 @@ from pathlib import Path
 from types import FrameType
 
 from seatctl.commands.common import print_json
+from seatctl.commands.numeric import check_option
+from seatctl.commands.outputs import prepare_output_dir
 
 
 def add_executor_options(parser: argparse.ArgumentParser) -> None:
@@ -72,8 +74,15 @@ def _terminate_as_interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
+def check_workers(args: argparse.Namespace) -> None:
+    """Refuse ``--workers`` below 1 (or absurdly many), for campaign and tune alike."""
+    if args.workers is not None:
+        check_option("--workers", args.workers, 1, 100_000)
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl campaign``."""
+    check_workers(args)
     from seatctl.campaign.executors import make_executor
     from seatctl.campaign.results import check_out_dir
     from seatctl.campaign.session import run_campaign
@@ -97,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out) if args.out else Path(f"{spec.name}-results")
     check_out_dir(out, args.resume)
+    prepare_output_dir("--out", out)  # a folder under /proc fails now, not after a run
     # SIGINT too, explicitly: a campaign started from a script in the background inherits
     # SIGINT ignored, and Python then never raises KeyboardInterrupt for it, so
     # `kill -INT` would let the campaign run on instead of stopping it resumably.

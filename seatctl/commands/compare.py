@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json
-from seatctl.errors import UsageError
+from seatctl.commands.outputs import prepare_output_dir
 
 
 def register(sub: Any) -> None:
@@ -43,9 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from seatctl.progress import Progress
 
     config = config_from_args(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
+    out = prepare_output_dir("--out", args.out)
     total = len(plan(config, quick=args.quick))
     with Progress(total, "compare", force=sys.stderr.isatty()) as bar:
         result = run_comparison(config, quick=args.quick, progress=bar.update)

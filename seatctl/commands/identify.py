@@ -15,6 +15,7 @@ import yaml
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.numeric import check_option
+from seatctl.commands.outputs import check_output_file, prepare_output_dir
 from seatctl.config import I_MAX_HARD_LIMIT_A, DamperConfig, build_section, read_yaml, to_dict
 from seatctl.errors import ConfigError, UsageError
 from seatctl.identify.damper_fit import CURRENT_MODELS, DamperFit, fit_damper
@@ -217,6 +218,14 @@ MAX_STARTS = 1000
 MAX_VELOCITY_WINDOW_S = 10.0
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    # Before the fit, which can take a while: a wrong --plot or --out fails at once.
+    if args.plot:
+        prepare_output_dir("--plot", args.plot)
+    if args.out:
+        check_output_file("--out", args.out)
+
+
 def _check_velocity_window(args: argparse.Namespace) -> None:
     check_option(
         "--velocity-window",
@@ -237,6 +246,7 @@ def run_damper(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if args.current is not None and len(expand_paths(args.files)) != 1:
         raise UsageError("--current applies to a single file; give each file a current column")
+    _check_outputs(args)
     if args.current is not None:
         check_option("--current", args.current, 0.0, PHYSICAL_LIMITS["current"], unit="A")
     check_option("--starts", args.starts, 1, MAX_STARTS)
@@ -334,6 +344,7 @@ def _damper_payload(
 def run_spring(args: argparse.Namespace) -> int:
     """``identify spring``: fit, print, and optionally plot and write the fragment."""
     config_from_args(args)  # validates --config / --set like every command
+    _check_outputs(args)
     _check_velocity_window(args)
     tests = load_tests(args.files, require_current=False, velocity_window_s=args.velocity_window)
     with Progress(1, "identify spring", force=args.progress) as bar:

@@ -8,7 +8,7 @@ from typing import Any
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
-from seatctl.errors import UsageError
+from seatctl.commands.outputs import prepare_output_dir
 from seatctl.metrics.summary import METRIC_KEYS
 
 
@@ -36,9 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from seatctl.simulation import simulate
 
     config = config_from_args(args, case_overrides(args))
-    plot_dir = Path(args.plot) if args.plot else None
-    if plot_dir is not None and plot_dir.exists() and not plot_dir.is_dir():
-        raise UsageError(f"--plot {plot_dir}: exists and is not a directory")
+    plot_dir = prepare_output_dir("--plot", args.plot) if args.plot else None
     result = simulate(config, ideal_sensors=args.ideal_sensors)
     seat = result.metrics.to_dict()
     payload: dict[str, Any] = {key: seat[key] for key in METRIC_KEYS}

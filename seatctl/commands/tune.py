@@ -6,8 +6,10 @@ import argparse
 import json
 from pathlib import Path
 
-from seatctl.commands.campaign import add_executor_options
+from seatctl.commands.campaign import add_executor_options, check_workers
 from seatctl.commands.common import print_json
+from seatctl.commands.numeric import check_option
+from seatctl.commands.outputs import prepare_output_dir
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
@@ -45,12 +47,19 @@ def run(args: argparse.Namespace) -> int:
     from seatctl.campaign.tune import run_tune, write_tune_report, write_tuned_config
     from seatctl.errors import UsageError
 
+    check_workers(args)
     spec = load_spec(args.spec, "tune")
     assert isinstance(spec, TuneSpec)
     for name in ("popsize", "maxiter"):
         value = getattr(args, name)
         if value is not None and value < (1 if name == "popsize" else 0):
             raise UsageError(f"--{name} {value}: must be >= {1 if name == 'popsize' else 0}")
+    # A population of a billion is a billion simulations per generation (and the
+    # memory to plan them): refused rather than started.
+    if args.popsize is not None:
+        check_option("--popsize", args.popsize, 1, 1000)
+    if args.maxiter is not None:
+        check_option("--maxiter", args.maxiter, 0, 100_000)
     if args.check:
         print(
             f"{args.spec}: valid, {len(spec.gains)} gains, "
@@ -58,10 +67,7 @@ def run(args: argparse.Namespace) -> int:
             f"{len(spec.heldout.scenarios())} held-out scenarios"
         )
         return 0
-    out = Path(args.out) if args.out else Path(f"{spec.name}-tune")
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_dir("--out", args.out or f"{spec.name}-tune")
     with make_executor(args.executor, workers=args.workers, scheduler=args.scheduler) as executor:
         result = run_tune(
             spec,

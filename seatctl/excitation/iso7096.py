@@ -195,7 +195,12 @@ def iso7096(
     z, zd, zdd = apply_end_taper(z, zd, zdd, taper_s, period_s)
     measured = band_rms(zdd, period_s, *cls.band_hz)
     if measured <= 0.0:
-        raise ValueError(f"{cls.name}: record too short to hold any content in its band")
+        raise ConfigError(
+            "excitation.duration_s",
+            f"{duration_s:g} s is too short for {cls.name} to hold any content in its band "
+            f"({cls.band_hz[0]:g}-{cls.band_hz[1]:g} Hz)",
+            "a longer excitation (seconds, not milliseconds)",
+        )
     gain = cls.rms_m_s2 / measured
     t = np.arange(n, dtype=np.float64) * period_s
     return BaseMotion(

@@ -42,7 +42,17 @@ HISTOGRAM_EDGES_S: tuple[float, ...] = (
     10e-3,
 )
 
-_BURNER = "while True:\n    pass\n"
+#: A busy loop that ends once its parent is gone (re-parented: getppid changes), so a
+#: latency test killed with SIGKILL leaves no CPU burners behind. The parent's pid comes
+#: as an argument: read with getppid at start, it would already be the new parent's if
+#: the test died while the burner was starting.
+_BURNER = (
+    "import os, sys\n"
+    "parent = int(sys.argv[1])\n"
+    "while os.getppid() == parent:\n"
+    "    for _ in range(200000):\n"
+    "        pass\n"
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +114,7 @@ def _start_load(count: int, cpu: int) -> list[subprocess.Popen[bytes]]:
     procs: list[subprocess.Popen[bytes]] = []
     for _ in range(count):
         proc = subprocess.Popen(
-            [sys.executable, "-c", _BURNER],
+            [sys.executable, "-c", _BURNER, str(os.getpid())],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
