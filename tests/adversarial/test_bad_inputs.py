@@ -55,6 +55,7 @@ def _write_bad_files(d: Path) -> None:
     (d / "nul.yaml").write_bytes(b"plant:\n  mass_kg: 60\x00\n")
     (d / "folder.yaml").mkdir()
     os.mkfifo(d / "pipe.yaml")
+    os.mkfifo(d / "pipe.csv")
     with (d / "huge.yaml").open("wb") as handle:
         handle.truncate(64 << 20)  # sparse: 64 MiB of nothing, no disk used
     (d / "list.yaml").write_text("- 1\n- 2\n")
@@ -196,8 +197,8 @@ CASES: list[Case] = [
          lambda d: [str(d / "acc-1e160.csv"), "values too large"]),
     Case("metrics-inf-cell", lambda d: ["metrics", str(d / "acc-inf.csv")],
          lambda d: [str(d / "acc-inf.csv"), "line 3002"]),
-    Case("metrics-fifo", lambda d: ["metrics", str(d / "pipe.yaml")],
-         lambda d: [str(d / "pipe.yaml")], subprocess=True),
+    Case("metrics-fifo", lambda d: ["metrics", str(d / "pipe.csv")],
+         lambda d: [str(d / "pipe.csv"), "not a regular file"], subprocess=True),
     # Item 9: gains without an upper bound, and rates the integrators cannot follow.
     Case("gain-1e308", lambda d: ["simulate", "--set", "controller.k1=1e308"],
          lambda d: ["'controller.k1'", "out of range", "to 10000.0"]),
