@@ -8,11 +8,14 @@ frame by frame, whether a number continues the stream:
 - A frame that does not advance (a replay, a reordered or duplicated frame) is refused,
   so a sample is never handed out twice.
 - A frame that jumps further ahead is refused too: one frame, whatever its number, never
-  becomes the new base. A jump is believed only once :data:`RESYNC_RUN` consecutive frames
-  (each exactly one ahead of the one before) have followed it; the frame completing the
-  run is taken, the earlier ones stay refused. A frame forged with a far number (a valid
-  CRC is no signature) therefore moves nothing: neither the base nor the counters, and the
-  real stream goes on as if it had not been sent.
+  becomes the new base. A jump of up to :data:`MAX_JUMP` is believed once
+  :data:`RESYNC_RUN` consecutive frames (each exactly one ahead of the one before) have
+  followed it; the frame completing the run is taken, the earlier ones stay refused. A
+  frame forged with a far number (a valid CRC is no signature) therefore moves nothing:
+  neither the base nor the counters, and the real stream goes on as if it had not been
+  sent. A run further ahead than :data:`MAX_JUMP` is treated like a run that goes back:
+  while the far end is heard it is never taken, so a forger who sends a whole run of far
+  numbers back to back between two real frames moves nothing either.
 - After :attr:`SequenceTracker.resync_after_s` of silence (nothing accepted, the heartbeat
   of DESIGN.md 8) a run of :data:`RESYNC_RUN` consecutive frames is taken whatever its
   numbers, so a restarted far end, whose counter starts again from zero, is heard again
@@ -40,6 +43,13 @@ MAX_ADVANCE = 3
 
 #: Consecutive frames it takes to believe a jump, or a restart after a silence.
 RESYNC_RUN = 3
+
+#: Largest jump believed while the far end is heard [frames]. Frames lost without a
+#: silence are at most the resync time's worth (50 at the links' 1 kHz); twice that
+#: leaves room. A farther number is no loss but a far end that restarted (it then falls
+#: silent first) or a forger; taking it would refuse the real stream behind it until the
+#: next silence and add the jump to every count made from the sequence numbers.
+MAX_JUMP = 100
 
 
 class Verdict(Enum):
@@ -70,6 +80,8 @@ class SequenceTracker:
         Largest advance accepted from a single frame.
     resync_run
         Consecutive frames needed to accept a jump (or a restart after a silence).
+    max_jump
+        Largest jump a run is believed for while the far end is heard.
     """
 
     __slots__ = (
@@ -80,6 +92,7 @@ class SequenceTracker:
         "extended",
         "last",
         "max_advance",
+        "max_jump",
         "resync_after_s",
         "resync_run",
         "resyncs",
@@ -91,13 +104,15 @@ class SequenceTracker:
         resync_after_s: float = RESYNC_AFTER_S,
         max_advance: int = MAX_ADVANCE,
         resync_run: int = RESYNC_RUN,
+        max_jump: int = MAX_JUMP,
     ) -> None:
-        if max_advance < 1 or resync_run < 2:
-            raise ValueError("max_advance must be >= 1 and resync_run >= 2")
+        if max_advance < 1 or resync_run < 2 or max_jump < max_advance:
+            raise ValueError("need max_advance >= 1, resync_run >= 2, max_jump >= max_advance")
         self._step = step
         self.resync_after_s = resync_after_s
         self.max_advance = max_advance
         self.resync_run = resync_run
+        self.max_jump = max_jump
         #: Wire number of the last accepted frame (None before the first).
         self.last: int | None = None
         #: Unwrapped count: -1 before the first frame, then advanced by each accepted step
@@ -134,7 +149,7 @@ class SequenceTracker:
             self._run_length = 1
         self._run_last = seq
         silent = now - self._last_rx_t > self.resync_after_s
-        if self._run_length >= self.resync_run and (step > 0 or silent):
+        if self._run_length >= self.resync_run and (silent or 0 < step <= self.max_jump):
             # Across a silence the far end may have restarted: its count says nothing
             # about how many frames we missed, so the unwrapped count moves by one.
             self._take(seq, now, 1 if silent else step)

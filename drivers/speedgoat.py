@@ -28,9 +28,10 @@ sequence numbers in the samples show by how much.
 
 A sample is never returned twice, because a packet whose ``seq`` does not advance is
 rejected (``reject_sequence``). A packet whose ``seq`` jumps more than a few ahead is
-rejected too (``reject_seq_jump``) unless it completes a run of consecutive packets
-(:mod:`drivers.sequence`): one forged number can neither silence the real stream nor
-move the counters. After ``resync_after_s`` of silence from the peer a run of
+rejected too (``reject_seq_jump``) unless it completes a run of consecutive packets no
+farther ahead than :data:`drivers.sequence.MAX_JUMP` (:mod:`drivers.sequence`): neither
+one forged number nor a forged run of far numbers can silence the real stream or move
+the counters. After ``resync_after_s`` of silence from the peer a run of
 consecutive packets is accepted whatever its numbers, so a restarted target (whose
 counter starts again from zero) is heard again without restarting the daemon.
 """

@@ -9,7 +9,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers.can_protocol import seq16_step
-from drivers.sequence import MAX_ADVANCE, RESYNC_AFTER_S, RESYNC_RUN, SequenceTracker, Verdict
+from drivers.sequence import (
+    MAX_ADVANCE,
+    MAX_JUMP,
+    RESYNC_AFTER_S,
+    RESYNC_RUN,
+    SequenceTracker,
+    Verdict,
+)
 from drivers.speedgoat import seq32_step
 from drivers.speedgoat_protocol import Reject
 
@@ -82,13 +89,50 @@ def test_no_number_is_taken_twice_while_the_peer_is_heard(seqs: list[int]) -> No
 def test_a_jump_is_believed_after_a_run_of_consecutive_frames() -> None:
     tracker = SequenceTracker(seq32_step)
     assert _feed(tracker, [10, 11]) == [Verdict.ACCEPTED] * 2
-    run = [5000 + k for k in range(RESYNC_RUN)]
+    # The frame completing the run is MAX_JUMP ahead: the farthest believed while heard.
+    run = [11 + MAX_JUMP - RESYNC_RUN + 1 + k for k in range(RESYNC_RUN)]
     verdicts = _feed(tracker, run, t0=0.01)
     assert verdicts == [Verdict.JUMP] * (RESYNC_RUN - 1) + [Verdict.ACCEPTED]
     assert tracker.last == run[-1] and tracker.resyncs == 1
     # Within a heartbeat, the frames really were missed: the count says how many.
     assert tracker.extended == 1 + (run[-1] - 11)
     assert tracker.check(run[-1] + 1, 0.02) is Verdict.ACCEPTED
+
+
+@given(
+    start=st.integers(0, U32 - 1),
+    length=st.integers(2, 60),
+    forged_at=st.integers(1, 59),
+    jump=st.integers(MAX_JUMP + 1, 2**31 - 1),
+    bursts=st.integers(1, 5),
+)
+def test_a_burst_of_forged_consecutive_frames_far_ahead_changes_nothing(
+    start: int, length: int, forged_at: int, jump: int, bursts: int
+) -> None:
+    """A forger who sends a whole resync run back to back between two real frames (the
+    attack of one datagram, repeated RESYNC_RUN times) must neither become the base nor
+    move the unwrapped count: the real stream goes on, and the count stays the real one."""
+    forged_at = min(forged_at, length - 1)
+    real = [(start + k) % U32 for k in range(length)]
+    burst = [(real[forged_at - 1] + jump + k) % U32 for k in range(RESYNC_RUN * bursts)]
+    tracker = SequenceTracker(seq32_step)
+    verdicts = _feed(tracker, [*real[:forged_at], *burst, *real[forged_at:]])
+    assert verdicts[forged_at : forged_at + len(burst)] == [Verdict.JUMP] * len(burst)
+    assert verdicts.count(Verdict.ACCEPTED) == length
+    assert tracker.last == real[-1] and tracker.extended == length - 1
+    assert tracker.resyncs == 0
+
+
+def test_a_far_jump_is_believed_after_a_silence() -> None:
+    """A far end that really jumped (or restarted) far ahead is heard once it has been
+    silent for the resync time; the count moves by one across the silence."""
+    tracker = SequenceTracker(seq32_step)
+    _feed(tracker, [10, 11])
+    run = [2**30 + k for k in range(RESYNC_RUN)]
+    assert _feed(tracker, run, t0=0.001 + RESYNC_AFTER_S + DT) == (
+        [Verdict.JUMP] * (RESYNC_RUN - 1) + [Verdict.ACCEPTED]
+    )
+    assert tracker.last == run[-1] and tracker.extended == 2 and tracker.resyncs == 1
 
 
 def test_a_run_broken_by_a_real_frame_starts_again() -> None:
@@ -150,3 +194,5 @@ def test_a_run_of_one_is_refused_as_a_setting() -> None:
         SequenceTracker(seq32_step, resync_run=1)
     with pytest.raises(ValueError):
         SequenceTracker(seq32_step, max_advance=0)
+    with pytest.raises(ValueError):
+        SequenceTracker(seq32_step, max_advance=5, max_jump=4)
