@@ -17,8 +17,9 @@ occurrence and then every ``_LOG_EVERY`` th):
   :class:`hal.HalConnectionError` leaves ``read``;
 - sensor frames whose ``Seq`` does not advance (``reject_sequence``), payloads that do not
   decode (``reject_decode``), identifiers this driver does not know (``rx_other``);
-- no ``SEAT_BOARD_STATUS`` decoded for ``backend.amplifier.status_timeout_s`` (none at
-  all: a board sending it on another identifier), or a board that reports ``AmpEnabled``
+- no fresh ``SEAT_BOARD_STATUS`` for ``backend.amplifier.status_timeout_s`` (none at
+  all: a board sending it on another identifier; or only frames whose alive counter did
+  not move, ``status_alive_errors``: a hung board), or a board that reports ``AmpEnabled``
   off or ``HeartbeatTimeout`` while the host has held E/S high for that long: the
   amplifier port holds 0 A with E/S low or reports ``fault`` (``amp_status_stale``,
   ``amp_far_end_off``), and the host watchdog trips on ``amplifier``.
@@ -100,7 +101,10 @@ class CanSensorPort(SensorPort):
             return
         backend.counts["rx_status"] += 1
         if self._status_alive is not None and status.alive == self._status_alive:
-            backend.bump("status_alive_errors")  # a board whose counter froze is hung
+            # A board whose counter froze is hung: its frame says nothing new, so it must
+            # not count as a fresh status (the port's status timeout then trips).
+            backend.bump("status_alive_errors")
+            return
         self._status_alive = status.alive
         board_fault = bool(status.faults & (FAULT_OVERCURRENT | FAULT_SUPPLY))
         far_end_enabled = status.amp_enabled and not status.heartbeat_timeout

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import can
 import cantools
 import pytest
@@ -146,6 +148,41 @@ def test_sensor_frames_with_stale_seq_are_refused_and_a_frame_is_never_returned_
         assert backend.sensors.read(0.0) is None
         assert backend.counters()["reject_sequence"] == 2
         assert backend.counters()["rx_ok"] == 2
+    finally:
+        backend.close()
+        board.shutdown()
+
+
+def test_status_frames_with_a_frozen_alive_counter_are_no_fresh_status() -> None:
+    """A board whose status task hung keeps sending the same status frame (its alive
+    counter frozen) while its sensor frames still flow: that status says nothing new, so
+    after ``status_timeout_s`` it is stale and the port holds 0 A with E/S low."""
+    from drivers.can_protocol import BoardStatus
+
+    backend, board = _open("frozen-alive")
+    codec = backend.codec
+    frozen = codec.encode_status(BoardStatus(0.0, False, True, False, 0, 7))
+    timeout_s = backend.current.status_timeout_s
+    try:
+        port = backend.current
+        port.enable()
+        start = time.monotonic()
+        seq = 0
+        # At least three status timeouts of wall time (sleep never returns early).
+        while time.monotonic() - start < 3 * timeout_s:
+            seq += 1
+            sensors = codec.encode_sensors(SensorFrame(0.0, 0.0, 0.0, seq))
+            for ident, data in ((codec.status_id, frozen), (codec.sensors_id, sensors)):
+                board.send(can.Message(arbitration_id=ident, is_extended_id=False, data=data))
+            assert backend.sensors.read(0.0) is not None
+            port.write(1.0)
+            time.sleep(0.001)
+        counters = backend.counters()
+        assert counters["rx_status"] == seq and counters["status_alive_errors"] == seq - 1
+        assert port.status().fault and counters["amp_status_stale"] == 1
+        assert backend.link.last_setpoint is not None
+        assert backend.link.last_setpoint.current_a == 0.0
+        assert not backend.link.last_setpoint.enable
     finally:
         backend.close()
         board.shutdown()
