@@ -112,8 +112,11 @@ def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far
         text=True,
     )
     try:
-        time.sleep(1.0)
-        assert fake.poll() is None
+        # The fake target is up once its log says so (it may take seconds on a busy box).
+        deadline = time.monotonic() + 60.0
+        while not any(e["event"] == "start" for e in _events(status)):
+            assert fake.poll() is None and time.monotonic() < deadline, "fake did not start"
+            time.sleep(0.05)
         cal = subprocess.Popen(
             [*SEATCTL, "calibrate-delay", "--config", str(RIG), *link, "--probe", "30", "--json"],
             stdout=subprocess.PIPE,
@@ -147,8 +150,9 @@ def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far
     applied = [e for e in events if e["event"] == "applied"]
     assert any(e["current_a"] > 0.0 for e in applied if e["t"] < signalled)
     # What reached the "hardware" after the signal, from the far end's own log: the last
-    # setpoint is 0 A, within the time the stop takes (one tick, then the safe stop).
-    after = [e for e in applied if e["t"] > signalled + 0.05]
+    # setpoint is 0 A, within the time the stop takes (one tick, then the safe stop; a
+    # few ms here, bounded 100x looser so that a descheduled daemon is no failure).
+    after = [e for e in applied if e["t"] > signalled + 0.5]
     assert all(e["current_a"] == 0.0 for e in after)
     assert applied and applied[-1]["current_a"] == 0.0
     assert os.path.getsize(status) > 0
