@@ -178,6 +178,32 @@ class ControllerConfig:
     release_rate_backoff_a_s: float = fld(
         100.0, lo=0.0, doc="abcc: added to release_rate_a_s in proportion to the back-off"
     )
+    abcc_theta: str = fld(
+        "adaptive",
+        choices=("identified", "adaptive"),
+        doc="abcc: theta^ = 1/M^ from the mass identification, or the paper's adaptation",
+    )
+    backoff_mass_ref_kg: float = fld(
+        0.0, lo=0.0, doc="abcc: back-off frequencies scale by sqrt(this / M^); 0 = no scaling"
+    )
+    mass_forget_s: float = fld(
+        30.0, lo=1.0, hi=3600.0, doc="memory of the seated-mass least squares"
+    )
+    mass_band_low_hz: float = fld(
+        0.5, lo=0.0, lo_open=True, hi=10.0, doc="mass identification band-pass, lower corner"
+    )
+    mass_band_high_hz: float = fld(
+        10.0, lo=0.0, lo_open=True, hi=100.0, doc="mass identification band-pass, upper corner"
+    )
+    mass_min_excitation_m_s2: float = fld(
+        0.05, lo=0.0, lo_open=True, doc="band-passed seat acc. r.m.s. below which M^ holds"
+    )
+    model_delay_s: float = fld(
+        -1.0, lo=-1.0, hi=0.5, doc="actuator transport delay the laws assume; -1 = plant.delay_s"
+    )
+    model_lag_s: float = fld(
+        -1.0, lo=-1.0, hi=0.5, doc="coil time constant the laws assume; -1 = plant.current_lag_s"
+    )
     l1: float = fld(0.05, lo=0.0)
     l2: float = fld(0.03, lo=0.0, lo_open=True)
     n1: float = fld(0.005, lo=0.0)
@@ -200,6 +226,15 @@ class ControllerConfig:
                 "must be above backoff_start_hz",
                 f"> {self.backoff_start_hz}",
             )
+        if not self.mass_band_low_hz < self.mass_band_high_hz:
+            raise ConfigError(
+                f"{prefix}.mass_band_high_hz",
+                "must be above mass_band_low_hz",
+                f"> {self.mass_band_low_hz}",
+            )
+        for key in ("model_delay_s", "model_lag_s"):
+            if getattr(self, key) < 0.0 and getattr(self, key) != -1.0:
+                raise ConfigError(f"{prefix}.{key}", "must be -1 or a time", "-1, or 0 to 0.5")
         if not self.mass_min_kg <= self.mass_init_kg <= self.mass_max_kg:
             raise ConfigError(
                 f"{prefix}.mass_init_kg",

@@ -35,6 +35,7 @@ _KERNEL_SOURCES = (
     "control/estimator.py",
     "control/reference.py",
     "control/params.py",
+    "control/mass_estimate.py",
     "control/skyhook.py",
     "control/backstepping.py",
     "control/controller.py",

@@ -77,6 +77,7 @@ from seatctl.control.params import (
     REC_E1,
     REC_E2,
     REC_FORCE,
+    REC_MASS,
     REC_S,
     REC_THETA,
     REC_X1R,
@@ -94,7 +95,11 @@ from seatctl.model.plant import suspension_force
 
 @kernel
 def _backoff_gain(
-    p: ControllerParams, state: NDArray[np.float64], rel_vel: float, rel_acc: float
+    p: ControllerParams,
+    state: NDArray[np.float64],
+    rel_vel: float,
+    rel_acc: float,
+    mass_kg: float,
 ) -> float:
     # Frequency of the relative motion from running mean squares (0 before any motion).
     a = p.backoff_alpha
@@ -103,11 +108,17 @@ def _backoff_gain(
     if not state[MS_REL_VEL] > 0.0:
         return 1.0
     w = math.sqrt(state[MS_REL_ACC] / state[MS_REL_VEL])
-    if w <= p.backoff_start_rad_s:
+    start, end = p.backoff_start_rad_s, p.backoff_end_rad_s
+    if p.backoff_mass_ref_kg > 0.0:
+        # A heavier seat resonates lower, and isolates (0 A is best) from lower up.
+        scale = math.sqrt(p.backoff_mass_ref_kg / mass_kg)
+        start *= scale
+        end *= scale
+    if w <= start:
         return 1.0
-    if w >= p.backoff_end_rad_s:
+    if w >= end:
         return 0.0
-    return (p.backoff_end_rad_s - w) / (p.backoff_end_rad_s - p.backoff_start_rad_s)
+    return (end - w) / (end - start)
 
 
 @kernel
@@ -129,6 +140,7 @@ def backstepping_step(
     state: NDArray[np.float64],
     est: NDArray[np.float64],
     rec: NDArray[np.float64],
+    mass_kg: float,
 ) -> float:
     """One tick of ABC (``COMP_NONE``) or ABC-C; returns the commanded current [A].
 
@@ -145,6 +157,9 @@ def backstepping_step(
         The state estimate ``[x, xd, z, zd, q, qd, ...]``.
     rec
         What the controller wants recorded, written in place.
+    mass_kg
+        The identified seated mass M^ [kg]: theta^ = 1/M^. 0 adapts theta^ with the
+        paper's law instead (eq. 30-32).
     """
     x, xd, z, zd, q, qd = est[EST_X], est[EST_XD], est[EST_Z], est[EST_ZD], est[EST_Q], est[EST_QD]
     m = p.model
@@ -176,19 +191,22 @@ def backstepping_step(
             s_int += state[RING_START + j]
         s_int *= p.period_s
 
-    theta = state[THETA_HAT]
+    theta = 1.0 / mass_kg if mass_kg > 0.0 else state[THETA_HAT]
     e2 = xd - x2d + theta * s_int
     f_passive = -suspension_force(q, qd, 0.0, m)
     nu = (dx2d - p.k2 * e2 - e1) / theta
     u = nu + f_passive
 
-    theta_next = theta + p.period_s * p.r * nu * e2
-    if theta_next < p.theta_min:
-        theta_next = p.theta_min
-    elif theta_next > p.theta_max:
-        theta_next = p.theta_max
-    if theta_next == theta_next:  # a NaN estimate must not poison theta^ for good
-        state[THETA_HAT] = theta_next
+    if mass_kg > 0.0:
+        state[THETA_HAT] = 1.0 / mass_kg
+    else:
+        theta_next = theta + p.period_s * p.r * nu * e2
+        if theta_next < p.theta_min:
+            theta_next = p.theta_min
+        elif theta_next > p.theta_max:
+            theta_next = p.theta_max
+        if theta_next == theta_next:  # a NaN estimate must not poison theta^ for good
+            state[THETA_HAT] = theta_next
 
     if not math.isfinite(u):
         # The inverse model would quietly turn this into 0 A (and the bias into 0.2 A);
@@ -201,7 +219,9 @@ def backstepping_step(
     if current < p.i_min_a:
         current = p.i_min_a
     if compensator == COMP_PREDICTIVE and p.tau_c_ticks > 0:
-        gain = _backoff_gain(p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE])
+        gain = _backoff_gain(
+            p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE], 1.0 / theta
+        )
         current = _release_limit(p, state, current, gain) * gain
 
     if compensator == COMP_PAPER and n_mem > 0:
@@ -219,4 +239,5 @@ def backstepping_step(
     rec[REC_E1] = e1
     rec[REC_E2] = e2
     rec[REC_S] = s_int
+    rec[REC_MASS] = 1.0 / theta
     return current

@@ -12,6 +12,13 @@ from numpy.typing import NDArray
 
 from seatctl.config import Config
 from seatctl.control.backstepping import backstepping_step
+from seatctl.control.estimator import EST_ACC_SEAT, EST_Q, EST_QD
+from seatctl.control.mass_estimate import (
+    mass_estimate_command,
+    mass_estimate_output_cut,
+    mass_estimate_reset,
+    mass_estimate_step,
+)
 from seatctl.control.params import (
     COMP_NONE,
     COMP_PAPER,
@@ -21,6 +28,7 @@ from seatctl.control.params import (
     KIND_ABCC,
     KIND_ABCC_PAPER,
     KIND_SKYHOOK,
+    REC_MASS,
     RECORD_SIZE,
     THETA_HAT,
     ControllerParams,
@@ -33,9 +41,11 @@ from seatctl.jit import kernel
 
 @kernel
 def controller_reset(p: ControllerParams, state: NDArray[np.float64]) -> None:
-    """Back to the initial state: reference at rest, theta^ = 1/M_init, empty memory."""
+    """Back to the initial state: reference at rest, theta^ = 1/M_init, empty memory,
+    the mass identification at M_init with nothing observed."""
     state[:] = 0.0
     state[THETA_HAT] = p.theta_init
+    mass_estimate_reset(p.mass, state, p.mass_at)
 
 
 @kernel
@@ -44,6 +54,7 @@ def controller_output_cut(p: ControllerParams, state: NDArray[np.float64]) -> No
     commanded (abcc) must not resume from a current the amplifier no longer carries."""
     if p.kind == KIND_ABCC:
         state[HELD_CURRENT] = 0.0
+        mass_estimate_output_cut(p.mass, state, p.mass_at)
 
 
 @kernel
@@ -67,11 +78,19 @@ def controller_step(
         Record vector (desired force, reference states, theta^, ...), written in place.
     """
     if p.kind == KIND_ABC:
-        return backstepping_step(p, COMP_NONE, state, est, rec)
+        return backstepping_step(p, COMP_NONE, state, est, rec, 0.0)
     if p.kind == KIND_ABCC:
-        return backstepping_step(p, COMP_PREDICTIVE, state, est, rec)
+        mass_kg = mass_estimate_step(
+            p.mass, p.model, state, p.mass_at, est[EST_ACC_SEAT], est[EST_Q], est[EST_QD]
+        )
+        current = backstepping_step(
+            p, COMP_PREDICTIVE, state, est, rec, mass_kg if p.theta_identified else 0.0
+        )
+        mass_estimate_command(p.mass, state, p.mass_at, current)
+        rec[REC_MASS] = mass_kg
+        return current
     if p.kind == KIND_ABCC_PAPER:
-        return backstepping_step(p, COMP_PAPER, state, est, rec)
+        return backstepping_step(p, COMP_PAPER, state, est, rec, 0.0)
     rec[:] = 0.0
     if p.kind == KIND_SKYHOOK:
         return skyhook_step(p, est)

@@ -6,6 +6,11 @@ import math
 from typing import NamedTuple
 
 from seatctl.config import Config
+from seatctl.control.mass_estimate import (
+    MassEstimateParams,
+    mass_estimate_params,
+    mass_estimate_state_size,
+)
 from seatctl.control.reference import STATE_SIZE as REFERENCE_STATE_SIZE
 from seatctl.control.reference import ReferenceParams, reference_params
 from seatctl.model.plant import PlantParams, plant_params
@@ -25,7 +30,8 @@ COMP_NONE, COMP_PAPER, COMP_PREDICTIVE = 0, 1, 2
 
 # Controller state: reference model first, then theta^, the mean squares of relative
 # velocity and acceleration (back-off), the low-passed accelerations (prediction), the
-# current held by the release-rate limit, then the force memory ring.
+# current held by the release-rate limit, then the force memory ring, then the block of
+# the seated-mass identification (at ``ControllerParams.mass_at``).
 THETA_HAT = REFERENCE_STATE_SIZE
 MS_REL_VEL = THETA_HAT + 1
 MS_REL_ACC = MS_REL_VEL + 1
@@ -36,9 +42,19 @@ RING_POS = HELD_CURRENT + 1
 RING_START = RING_POS + 1
 
 #: What every controller writes to its record vector each tick.
-REC_FORCE, REC_X1R, REC_X2R, REC_THETA, REC_E1, REC_E2, REC_S = range(7)
-RECORD_SIZE = 7
-RECORD_NAMES = ("force_desired", "x1r", "x2r", "theta_hat", "e1", "e2", "comp_s")
+#: ``mass_estimate`` is the law's estimate of the seated mass [kg] (0 for a law without).
+REC_FORCE, REC_X1R, REC_X2R, REC_THETA, REC_E1, REC_E2, REC_S, REC_MASS = range(8)
+RECORD_SIZE = 8
+RECORD_NAMES = (
+    "force_desired",
+    "x1r",
+    "x2r",
+    "theta_hat",
+    "e1",
+    "e2",
+    "comp_s",
+    "mass_estimate",
+)
 
 
 class ControllerParams(NamedTuple):
@@ -66,14 +82,19 @@ class ControllerParams(NamedTuple):
     predict_alpha: float
     release_step_a: float
     release_step_backoff_a: float
+    theta_identified: bool
+    backoff_mass_ref_kg: float
     ref: ReferenceParams
     model: PlantParams
+    mass: MassEstimateParams
+    mass_at: int
 
 
 def controller_params(config: Config) -> ControllerParams:
     """Kernel parameters from the resolved config (``controller.*`` and the plant model)."""
     c = config.controller
     period_s = config.runtime.period_s
+    tau_c_ticks = int(math.floor(c.tau_c_s / period_s + 0.5))
     return ControllerParams(
         kind=KINDS[c.name],
         passive_current_a=min(c.passive_current_a, config.watchdog.i_max_a),
@@ -86,18 +107,33 @@ def controller_params(config: Config) -> ControllerParams:
         theta_max=1.0 / c.mass_min_kg,
         theta_init=1.0 / c.mass_init_kg,
         period_s=period_s,
-        tau_c_ticks=int(math.floor(c.tau_c_s / period_s + 0.5)),
+        tau_c_ticks=tau_c_ticks,
         backoff_start_rad_s=2.0 * math.pi * c.backoff_start_hz,
         backoff_end_rad_s=2.0 * math.pi * c.backoff_end_hz,
         backoff_alpha=min(1.0, period_s / c.backoff_window_s),
         predict_alpha=1.0 - math.exp(-2.0 * math.pi * c.predict_filter_hz * period_s),
         release_step_a=c.release_rate_a_s * period_s if c.release_rate_a_s > 0 else math.inf,
         release_step_backoff_a=c.release_rate_backoff_a_s * period_s,
+        theta_identified=c.abcc_theta == "identified",
+        backoff_mass_ref_kg=c.backoff_mass_ref_kg,
         ref=reference_params(c),
         model=plant_params(config.plant, period_s),
+        mass=mass_estimate_params(
+            period_s=period_s,
+            band_low_hz=c.mass_band_low_hz,
+            band_high_hz=c.mass_band_high_hz,
+            forget_s=c.mass_forget_s,
+            min_excitation_m_s2=c.mass_min_excitation_m_s2,
+            mass_min_kg=c.mass_min_kg,
+            mass_max_kg=c.mass_max_kg,
+            mass_init_kg=c.mass_init_kg,
+            delay_s=config.plant.delay_s if c.model_delay_s < 0.0 else c.model_delay_s,
+            lag_s=config.plant.current_lag_s if c.model_lag_s < 0.0 else c.model_lag_s,
+        ),
+        mass_at=RING_START + max(tau_c_ticks, 1),
     )
 
 
 def controller_state_size(p: ControllerParams) -> int:
     """Length of the state vector for these parameters."""
-    return RING_START + max(p.tau_c_ticks, 1)
+    return p.mass_at + mass_estimate_state_size(p.mass)
