@@ -179,12 +179,27 @@ class ControllerConfig:
         100.0, lo=0.0, doc="abcc: added to release_rate_a_s in proportion to the back-off"
     )
     abcc_theta: str = fld(
-        "adaptive",
+        "identified",
         choices=("identified", "adaptive"),
         doc="abcc: theta^ = 1/M^ from the mass identification, or the paper's adaptation",
     )
     backoff_mass_ref_kg: float = fld(
         0.0, lo=0.0, doc="abcc: back-off frequencies scale by sqrt(this / M^); 0 = no scaling"
+    )
+    passive_gate: bool = fld(
+        True, doc="abcc: back off to 0 A where a model of the free seat rides better"
+    )
+    passive_gate_window_s: float = fld(
+        4.0, lo=0.1, hi=600.0, doc="abcc: averaging time of that comparison"
+    )
+    passive_gate_decide_s: float = fld(
+        1.0, lo=0.0, hi=600.0, doc="abcc: time after a reset before the gate may close"
+    )
+    passive_gate_start: float = fld(
+        0.95, lo=0.0, hi=10.0, doc="abcc: free/held r.m.s. ratio where the gate starts to close"
+    )
+    passive_gate_end: float = fld(
+        0.88, lo=0.0, hi=10.0, doc="abcc: ratio at which it is closed (0 A)"
     )
     mass_forget_s: float = fld(
         30.0, lo=1.0, hi=3600.0, doc="memory of the seated-mass least squares"
@@ -231,6 +246,12 @@ class ControllerConfig:
                 f"{prefix}.mass_band_high_hz",
                 "must be above mass_band_low_hz",
                 f"> {self.mass_band_low_hz}",
+            )
+        if not self.passive_gate_end < self.passive_gate_start:
+            raise ConfigError(
+                f"{prefix}.passive_gate_end",
+                "must be below passive_gate_start",
+                f"< {self.passive_gate_start}",
             )
         for key in ("model_delay_s", "model_lag_s"):
             if getattr(self, key) < 0.0 and getattr(self, key) != -1.0:

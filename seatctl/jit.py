@@ -36,6 +36,7 @@ _KERNEL_SOURCES = (
     "control/reference.py",
     "control/params.py",
     "control/mass_estimate.py",
+    "control/passive_gate.py",
     "control/skyhook.py",
     "control/backstepping.py",
     "control/controller.py",

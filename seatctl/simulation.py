@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.config import Config, evaluation_skip_s
-from seatctl.control.controller import controller_reset
+from seatctl.control.controller import controller_reset, law_mass_estimate_kg
 from seatctl.control.estimator import (
     EST_QD,
     EST_X,
@@ -165,6 +165,8 @@ class SimulationTrace:
     controller: str
     excitation: str
     watchdog_trips: dict[str, int] = field(default_factory=dict)
+    #: The law's estimate of the seated mass at the end of the run [kg] (None: no such law).
+    mass_estimate_kg: float | None = None
 
     def channel(self, name: str) -> NDArray[np.float64]:
         """One channel as a 1-D array view."""
@@ -235,6 +237,7 @@ def simulate_trace(
         controller=config.controller.name,
         excitation=motion.name,
         watchdog_trips=trip_counts(wd_state),
+        mass_estimate_kg=law_mass_estimate_kg(cp, ctrl_state),
     )
 
 

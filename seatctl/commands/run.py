@@ -89,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
             "stopped_by": result.stopped_by,
             "backend": config.backend.name,
             "controller": config.controller.name,
+            "mass_estimate_kg": result.mass_estimate_kg,
             "clock": config.runtime.clock,
             "timing": result.timing,
             "watchdog_trips": result.watchdog_trips,
@@ -123,6 +124,8 @@ def _print_summary(payload: dict[str, Any]) -> None:
         print_table(metrics, "metrics:")
     else:
         print("metrics: none (the run was too short for the evaluation window, metrics.skip_s)")
+    if payload["mass_estimate_kg"] is not None:
+        print(f"mass estimate: {payload['mass_estimate_kg']:.1f} kg")
     t = payload["timing"]
     us = 1e6
     print("timing (this machine):")

@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
             "controller": config.controller.name,
             "excitation": result.trace.excitation,
             "mass_kg": config.plant.mass_kg,
+            "mass_estimate_kg": result.trace.mass_estimate_kg,
             "duration_s": result.trace.data.shape[0] * result.trace.period_s,
             "window_start_s": seat["window_start_s"],
             "window_end_s": seat["window_end_s"],
@@ -72,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         )
         print_table({k: payload[k] for k in METRIC_KEYS}, "seat:")
         print_table(payload["base"], "base (excitation):")
+        if payload["mass_estimate_kg"] is not None:
+            print(f"mass estimate: {payload['mass_estimate_kg']:.1f} kg")
         for path in payload.get("plots", []):
             print(f"wrote {path}")
     return 0

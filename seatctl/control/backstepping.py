@@ -67,6 +67,10 @@ from seatctl.control.estimator import (
     EST_ZD,
 )
 from seatctl.control.params import (
+    COEF_BACKOFF_MASS_REF,
+    COEF_GATE,
+    COEF_GATE_AT,
+    COEF_THETA_IDENTIFIED,
     COMP_PAPER,
     COMP_PREDICTIVE,
     HELD_CURRENT,
@@ -87,6 +91,7 @@ from seatctl.control.params import (
     THETA_HAT,
     ControllerParams,
 )
+from seatctl.control.passive_gate import passive_gate_step
 from seatctl.control.reference import reference_advance, reference_outputs
 from seatctl.jit import kernel
 from seatctl.model.damper import damper_force, inverse_current
@@ -109,9 +114,10 @@ def _backoff_gain(
         return 1.0
     w = math.sqrt(state[MS_REL_ACC] / state[MS_REL_VEL])
     start, end = p.backoff_start_rad_s, p.backoff_end_rad_s
-    if p.backoff_mass_ref_kg > 0.0:
+    mass_ref_kg = p.coef[COEF_BACKOFF_MASS_REF]
+    if mass_ref_kg > 0.0 and mass_kg > 0.0:
         # A heavier seat resonates lower, and isolates (0 A is best) from lower up.
-        scale = math.sqrt(p.backoff_mass_ref_kg / mass_kg)
+        scale = math.sqrt(mass_ref_kg / mass_kg)
         start *= scale
         end *= scale
     if w <= start:
@@ -158,8 +164,9 @@ def backstepping_step(
     rec
         What the controller wants recorded, written in place.
     mass_kg
-        The identified seated mass M^ [kg]: theta^ = 1/M^. 0 adapts theta^ with the
-        paper's law instead (eq. 30-32).
+        The identified seated mass M^ [kg], or 0 for a law without the identification.
+        With ``controller.abcc_theta = identified`` theta^ = 1/M^; otherwise theta^
+        adapts with the paper's law (eq. 30-32). The back-off frequencies scale with it.
     """
     x, xd, z, zd, q, qd = est[EST_X], est[EST_XD], est[EST_Z], est[EST_ZD], est[EST_Q], est[EST_QD]
     m = p.model
@@ -191,14 +198,17 @@ def backstepping_step(
             s_int += state[RING_START + j]
         s_int *= p.period_s
 
-    theta = 1.0 / mass_kg if mass_kg > 0.0 else state[THETA_HAT]
+    identified = p.coef[COEF_THETA_IDENTIFIED] != 0.0 and mass_kg > 0.0
+    theta = 1.0 / mass_kg if identified else state[THETA_HAT]
+    mass_used = mass_kg if identified else 1.0 / theta
     e2 = xd - x2d + theta * s_int
     f_passive = -suspension_force(q, qd, 0.0, m)
-    nu = (dx2d - p.k2 * e2 - e1) / theta
+    demand = dx2d - p.k2 * e2 - e1  # the acceleration the law wants; nu = M^ times it
+    nu = demand * mass_kg if identified else demand / theta
     u = nu + f_passive
 
-    if mass_kg > 0.0:
-        state[THETA_HAT] = 1.0 / mass_kg
+    if identified:
+        state[THETA_HAT] = theta
     else:
         theta_next = theta + p.period_s * p.r * nu * e2
         if theta_next < p.theta_min:
@@ -219,9 +229,19 @@ def backstepping_step(
     if current < p.i_min_a:
         current = p.i_min_a
     if compensator == COMP_PREDICTIVE and p.tau_c_ticks > 0:
-        gain = _backoff_gain(
-            p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE], 1.0 / theta
-        )
+        gain = _backoff_gain(p, state, est[EST_QD], est[EST_ACC_SEAT] - est[EST_ACC_BASE], mass_kg)
+        if mass_kg > 0.0:
+            gate = passive_gate_step(
+                p.coef,
+                COEF_GATE,
+                m,
+                state,
+                int(p.coef[COEF_GATE_AT]),
+                est[EST_ACC_BASE],
+                mass_kg,
+            )
+            if gate < gain:
+                gain = gate
         current = _release_limit(p, state, current, gain) * gain
 
     if compensator == COMP_PAPER and n_mem > 0:
@@ -239,5 +259,5 @@ def backstepping_step(
     rec[REC_E1] = e1
     rec[REC_E2] = e2
     rec[REC_S] = s_int
-    rec[REC_MASS] = 1.0 / theta
+    rec[REC_MASS] = mass_used
     return current

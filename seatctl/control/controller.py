@@ -18,8 +18,12 @@ from seatctl.control.mass_estimate import (
     mass_estimate_output_cut,
     mass_estimate_reset,
     mass_estimate_step,
+    mass_estimate_value,
 )
 from seatctl.control.params import (
+    COEF_GATE_AT,
+    COEF_MASS,
+    COEF_MASS_AT,
     COMP_NONE,
     COMP_PAPER,
     COMP_PREDICTIVE,
@@ -35,6 +39,7 @@ from seatctl.control.params import (
     controller_params,
     controller_state_size,
 )
+from seatctl.control.passive_gate import passive_gate_reset
 from seatctl.control.skyhook import skyhook_step
 from seatctl.jit import kernel
 
@@ -45,7 +50,8 @@ def controller_reset(p: ControllerParams, state: NDArray[np.float64]) -> None:
     the mass identification at M_init with nothing observed."""
     state[:] = 0.0
     state[THETA_HAT] = p.theta_init
-    mass_estimate_reset(p.mass, state, p.mass_at)
+    mass_estimate_reset(p.coef, COEF_MASS, state, int(p.coef[COEF_MASS_AT]))
+    passive_gate_reset(state, int(p.coef[COEF_GATE_AT]))
 
 
 @kernel
@@ -54,7 +60,7 @@ def controller_output_cut(p: ControllerParams, state: NDArray[np.float64]) -> No
     commanded (abcc) must not resume from a current the amplifier no longer carries."""
     if p.kind == KIND_ABCC:
         state[HELD_CURRENT] = 0.0
-        mass_estimate_output_cut(p.mass, state, p.mass_at)
+        mass_estimate_output_cut(p.coef, COEF_MASS, state, int(p.coef[COEF_MASS_AT]))
 
 
 @kernel
@@ -80,13 +86,12 @@ def controller_step(
     if p.kind == KIND_ABC:
         return backstepping_step(p, COMP_NONE, state, est, rec, 0.0)
     if p.kind == KIND_ABCC:
+        at = int(p.coef[COEF_MASS_AT])
         mass_kg = mass_estimate_step(
-            p.mass, p.model, state, p.mass_at, est[EST_ACC_SEAT], est[EST_Q], est[EST_QD]
+            p.coef, COEF_MASS, p.model, state, at, est[EST_ACC_SEAT], est[EST_Q], est[EST_QD]
         )
-        current = backstepping_step(
-            p, COMP_PREDICTIVE, state, est, rec, mass_kg if p.theta_identified else 0.0
-        )
-        mass_estimate_command(p.mass, state, p.mass_at, current)
+        current = backstepping_step(p, COMP_PREDICTIVE, state, est, rec, mass_kg)
+        mass_estimate_command(p.coef, COEF_MASS, state, at, current)
         rec[REC_MASS] = mass_kg
         return current
     if p.kind == KIND_ABCC_PAPER:
@@ -118,3 +123,29 @@ class Controller:
         """Forget everything learnt (after a watchdog trip or before a new run)."""
         controller_reset(self.params, self.state)
         self.record[:] = 0.0
+
+    def mass_estimate_kg(self) -> float | None:
+        """The law's present estimate of the seated mass [kg]; None for a law without one.
+
+        ``abcc`` identifies the mass (:mod:`seatctl.control.mass_estimate`); for ``abc``
+        and ``abcc-paper`` it is 1/theta^ of the paper's adaptation law, which on this
+        plant runs to its bound instead of identifying the mass.
+        """
+        return law_mass_estimate_kg(self.params, self.state)
+
+
+def law_mass_estimate_kg(p: ControllerParams, state: NDArray[np.float64]) -> float | None:
+    """A law's estimate of the seated mass [kg] from its state; None for a law without one.
+
+    Parameters
+    ----------
+    p
+        Controller parameters (``p.kind`` selects the law).
+    state
+        The law's state vector.
+    """
+    if p.kind == KIND_ABCC:
+        return float(mass_estimate_value(state, int(p.coef[COEF_MASS_AT])))
+    if p.kind in (KIND_ABC, KIND_ABCC_PAPER):
+        return float(1.0 / state[THETA_HAT])
+    return None

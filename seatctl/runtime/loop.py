@@ -102,6 +102,8 @@ class RunResult:
     first_tick_monotonic_s: float = math.nan
     #: From the creation of this process to the first control tick [s].
     startup_s: float = math.nan
+    #: The law's estimate of the seated mass at the end of the run [kg] (None: no such law).
+    mass_estimate_kg: float | None = None
 
 
 class StopFlag:
@@ -583,4 +585,5 @@ def run_daemon(
         activated_monotonic_s=daemon.activated_monotonic_s,
         first_tick_monotonic_s=daemon.first_tick_monotonic_s,
         startup_s=daemon.first_tick_monotonic_s - process_start_monotonic_s(),
+        mass_estimate_kg=daemon.controller.mass_estimate_kg(),
     )

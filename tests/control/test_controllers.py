@@ -57,7 +57,8 @@ def test_theta_hat_never_leaves_its_bounds(name: str, excitation: str) -> None:
 
 @pytest.mark.parametrize("variant", ["abcc", "abcc-paper"])
 def test_abcc_with_zero_window_is_abc(variant: str) -> None:
-    common = ["controller.tau_c_s=0", "excitation.duration_s=10"]
+    # abcc's theta^ is the paper's adaptation here, as in ABC (by default it is 1/M^).
+    common = ["controller.tau_c_s=0", "excitation.duration_s=10", "controller.abcc_theta=adaptive"]
     abc = simulate_trace(load_config(None, [*common, "controller.name=abc"]))
     abcc = simulate_trace(load_config(None, [*common, f"controller.name={variant}"]))
     assert np.array_equal(abc.channel("i_cmd"), abcc.channel("i_cmd"))
@@ -92,16 +93,14 @@ def _abcc_current(*overrides: str) -> np.ndarray:
 
 
 def test_abcc_current_falls_no_faster_than_its_release_rate_while_not_backed_off() -> None:
-    # Back-off pushed out of reach: only the release limit shapes the fall.
-    current = _abcc_current("controller.backoff_start_hz=90", "controller.backoff_end_hz=100")
+    # Back-off pushed out of reach and the passive gate off: only the release limit
+    # shapes the fall.
+    off = ("controller.backoff_start_hz=90", "controller.backoff_end_hz=100")
+    current = _abcc_current(*off, "controller.passive_gate=false")
     step = np.diff(current)
     assert step.min() >= -12.0 * 1e-3 - 1e-12
     assert step.max() > 0.5  # it still rises at once
-    free = _abcc_current(
-        "controller.backoff_start_hz=90",
-        "controller.backoff_end_hz=100",
-        "controller.release_rate_a_s=0",
-    )
+    free = _abcc_current(*off, "controller.passive_gate=false", "controller.release_rate_a_s=0")
     assert np.diff(free).min() < -0.5  # without the limit it drops in one tick
 
 
