@@ -68,6 +68,23 @@ controller:
   predict_filter_hz: 100.0 # abcc: low-pass of the accelerations it predicts with
   release_rate_a_s: 12.0   # abcc: its current falls at most this fast (A/s); 0 = no limit
   release_rate_backoff_a_s: 100.0  # ... plus this much per unit of back-off
+  # Seated-mass identification (abcc): least squares on M x'' = F(q, q', I_a), both sides
+  # band-passed, with the commands played through the actuator the law assumes.
+  abcc_theta: identified   # identified: theta^ = 1/M^; adaptive: the paper's law (abc, abcc-paper)
+  mass_forget_s: 30.0      # memory of the least squares
+  mass_band_low_hz: 0.5
+  mass_band_high_hz: 10.0
+  mass_min_excitation_m_s2: 0.05  # band-passed seat acc. r.m.s. below which M^ holds
+  model_delay_s: -1.0      # actuator delay the laws assume; -1 = plant.delay_s
+  model_lag_s: -1.0        # coil time constant the laws assume; -1 = plant.current_lag_s
+  # abcc backs off to 0 A where a model of the free seat (with M^) rides better than the
+  # held one: r.m.s. ratio of their Wk-weighted accelerations over a window.
+  passive_gate: true
+  passive_gate_window_s: 4.0
+  passive_gate_decide_s: 1.0  # no decision in the first second after a reset
+  passive_gate_start: 0.95    # the gate starts to close below this ratio ...
+  passive_gate_end: 0.88      # ... and is closed (0 A) here
+  backoff_mass_ref_kg: 0.0 # >0 scales backoff_start/end_hz by sqrt(this / M^); off (see README)
   l1: 0.05
   l2: 0.03
   n1: 0.005

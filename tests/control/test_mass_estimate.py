@@ -250,3 +250,36 @@ def test_paper_laws_report_their_theta_as_a_mass(name: str) -> None:
     config = load_config(None, [f"controller.name={name}", "excitation.duration_s=5"])
     trace = simulate_trace(config)
     assert trace.mass_estimate_kg == pytest.approx(1.0 / trace.channel("theta_hat")[-1], rel=1e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mass_kg", [95, 110])
+def test_abcc_over_every_em_class_is_no_worse_than_the_best_constant_current(
+    mass_kg: int,
+) -> None:
+    # The heavy seat was abcc's weak side (+4.7 % and +7.7 % over EM1-EM9 with 20 s runs,
+    # the paper's theta^ at its bound and absolute back-off frequencies).
+    from seatctl.comparison import CONSTANT_CURRENTS_A
+
+    def fw_rms(excitation: str, *overrides: str) -> float:
+        config = load_config(
+            None,
+            [
+                f"excitation.name={excitation}",
+                f"plant.mass_kg={mass_kg}",
+                "excitation.seed=7",
+                "excitation.duration_s=20",
+                *overrides,
+            ],
+        )
+        return simulate(config).metrics.fw_rms
+
+    relative = []
+    for excitation in [f"em{i}" for i in range(1, 10)]:
+        best = min(
+            fw_rms(excitation, "controller.name=passive", f"controller.passive_current_a={i}")
+            for i in CONSTANT_CURRENTS_A
+        )
+        relative.append(fw_rms(excitation) / best - 1.0)
+    assert float(np.mean(relative)) <= 0.0
+    assert max(relative) < 0.01  # and no single class is given away
