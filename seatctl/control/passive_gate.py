@@ -171,11 +171,13 @@ def passive_gate_step(
     state[at + MS_BASE] += alpha * (w_base * w_base - state[at + MS_BASE])
     if count < c[k + C_DECIDE_TICKS] or not state[at + MS_BASE] > 0.0:
         return 1.0
-    ratio = math.sqrt(state[at + MS_FREE] / state[at + MS_BASE])
+    ms_free = state[at + MS_FREE]
+    ms_base = state[at + MS_BASE]
     start = c[k + C_RATIO_START]
     end = c[k + C_RATIO_END]
-    if ratio >= start:
+    # Compared as mean squares: the square root and the division only in the ramp.
+    if ms_free >= start * start * ms_base:
         return 1.0
-    if ratio <= end:
+    if ms_free <= end * end * ms_base:
         return 0.0
-    return (ratio - end) / (start - end)
+    return (math.sqrt(ms_free / ms_base) - end) / (start - end)
