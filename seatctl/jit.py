@@ -35,6 +35,8 @@ _KERNEL_SOURCES = (
     "control/estimator.py",
     "control/reference.py",
     "control/params.py",
+    "control/mass_estimate.py",
+    "control/passive_gate.py",
     "control/skyhook.py",
     "control/backstepping.py",
     "control/controller.py",

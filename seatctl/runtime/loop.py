@@ -106,6 +106,8 @@ class RunResult:
     #: Rows on disk and blocks lost, when recording.
     record_rows_written: int = 0
     record_dropped_blocks: int = 0
+    #: The law's estimate of the seated mass at the end of the run [kg] (None: no such law).
+    mass_estimate_kg: float | None = None
 
 
 def open_backend(config: Config, **options: Any) -> Backend:
@@ -670,4 +672,5 @@ def run_daemon(
         record_dropped_blocks=(
             daemon.recorder_stats.dropped_blocks if daemon.recorder_stats else 0
         ),
+        mass_estimate_kg=daemon.controller.mass_estimate_kg(),
     )
