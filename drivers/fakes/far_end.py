@@ -67,6 +67,7 @@ class EventLog:
         self.keep = keep
         self.events: list[dict[str, Any]] = []
         self._last_flush = time.monotonic()
+        self._pending = False
         self._lock = threading.Lock()
 
     def emit(self, event: str, t: float, **fields: Any) -> None:
@@ -77,9 +78,26 @@ class EventLog:
                 self.events.append(record)
             if self.stream is not None:
                 self.stream.write(json.dumps(record) + "\n")
+                self._pending = True
                 if event != "applied" or t - self._last_flush >= self.flush_interval_s:
-                    self.stream.flush()
-                    self._last_flush = t
+                    self._flush_locked(t)
+
+    def flush_due(self, now: float) -> None:
+        """Flush lines that have waited ``flush_interval_s``, called once per tick.
+
+        Without it the last change of a steady current stayed in the buffer until the next
+        event, which a steady run may never have: a reader then waited for ever for a
+        line that had happened.
+        """
+        if self._pending and now - self._last_flush >= self.flush_interval_s:
+            with self._lock:
+                self._flush_locked(now)
+
+    def _flush_locked(self, now: float) -> None:
+        if self.stream is not None:
+            self.stream.flush()
+        self._pending = False
+        self._last_flush = now
 
     def flush(self) -> None:
         """Flush the stream."""
@@ -192,6 +210,7 @@ class FarEnd:
         current, cause = self._decide(now)
         if current != self.applied_a or (cause != self.cause and cause != "command"):
             self.log.emit("applied", now, current_a=current, cause=cause)
+        self.log.flush_due(now)
         self.applied_a = current
         self.cause = cause
         if current > self.max_applied_a:
