@@ -18,7 +18,7 @@ import json
 import time
 
 import pytest
-from loop_attack_support import REPO, SeatctlProcess, daemon_env, free_udp_port, warm_kernels
+from seatctl_children import REPO, Daemon, child_env, free_udp_port, warm_kernels
 
 from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
@@ -42,12 +42,12 @@ def test_forged_sequence_jump_does_not_become_billions_of_missed_slots() -> None
     )
     fake.start()
     try:
-        daemon = SeatctlProcess(
+        daemon = Daemon(
             ["run", "--config", str(REPO / "configs" / "rig-udp.yaml"),
              "--set", f"backend.udp.bind=127.0.0.1:{host_port}",
              "--set", f"backend.udp.peer=127.0.0.1:{target_port}",
              "--duration", "2", "--json"],
-            daemon_env(),
+            child_env(),
         )  # fmt: skip
         try:
             daemon.wait_activated()

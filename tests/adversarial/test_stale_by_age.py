@@ -31,7 +31,7 @@ from typing import Any
 
 import can
 import pytest
-from loop_attack_support import REPO, SeatctlProcess, daemon_env, free_udp_port, warm_kernels
+from seatctl_children import REPO, Daemon, child_env, free_udp_port, warm_kernels
 
 from drivers.fakes.can_board import FakeCanBoard
 from drivers.fakes.far_end import EventLog
@@ -168,7 +168,7 @@ def _jittered_run(kind: str, run_s: float, silent_for_s: float) -> dict[str, Any
     """``seatctl run`` against the jittered fake for ``run_s`` after activation, the last
     ``silent_for_s`` of it with the fake silent, then SIGTERM."""
     with jittered_far_end(kind, JITTER_OF_PERIOD * 0.001) as (fake, pacer, args):
-        daemon = SeatctlProcess(["run", *args, *PASSIVE, "--json"], daemon_env())
+        daemon = Daemon(["run", *args, *PASSIVE, "--json"], child_env())
         try:
             daemon.wait_activated()
             loop_start = time.monotonic()

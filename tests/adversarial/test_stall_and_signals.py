@@ -23,14 +23,14 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from loop_attack_support import (
+from seatctl_children import (
     REPO,
-    SeatctlProcess,
-    SimAmplifierEvent,
-    daemon_env,
+    AmplifierEvent,
+    Daemon,
+    child_env,
     free_udp_port,
+    read_applied_log,
     read_json_lines,
-    read_sim_amplifier_log,
     warm_kernels,
 )
 
@@ -53,21 +53,21 @@ def kernels_cached() -> None:
 
 
 @pytest.fixture
-def processes() -> Iterator[list[SeatctlProcess]]:
-    started: list[SeatctlProcess] = []
+def processes() -> Iterator[list[Daemon]]:
+    started: list[Daemon] = []
     yield started
     for process in started:
         process.kill()
 
 
 def _start_sim(
-    tmp_path: Path, processes: list[SeatctlProcess], *extra: str, activate: bool = True
-) -> tuple[SeatctlProcess, Path, Path]:
+    tmp_path: Path, processes: list[Daemon], *extra: str, activate: bool = True
+) -> tuple[Daemon, Path, Path]:
     record = tmp_path / "run.h5"
     applied = tmp_path / "amplifier.log"
-    daemon = SeatctlProcess(
+    daemon = Daemon(
         ["run", "--backend", "sim", "--json", "--record", str(record), *PASSIVE, *extra],
-        daemon_env(**{APPLIED_LOG_ENV: str(applied)}),
+        child_env(**{APPLIED_LOG_ENV: str(applied)}),
     )
     processes.append(daemon)
     if activate:
@@ -83,7 +83,7 @@ def _assert_safe_stop(
     assert payload["stopped_by"] == name
     assert payload["final_current_a"] == 0.0
     assert payload["amplifier_enabled_at_exit"] is False
-    events = read_sim_amplifier_log(applied)
+    events = read_applied_log(applied)
     assert events, "the sim amplifier logged nothing"
     assert events[-1].kind == "safe" and events[-1].enabled is False
     if record is not None:
@@ -93,7 +93,7 @@ def _assert_safe_stop(
     return payload
 
 
-def _signal_stops_safely(sig: int, tmp_path: Path, processes: list[SeatctlProcess]) -> None:
+def _signal_stops_safely(sig: int, tmp_path: Path, processes: list[Daemon]) -> None:
     daemon, record, applied = _start_sim(tmp_path, processes)
     time.sleep(0.3)
     daemon.proc.send_signal(sig)
@@ -104,9 +104,7 @@ def _signal_stops_safely(sig: int, tmp_path: Path, processes: list[SeatctlProces
 
 @pytest.mark.usefixtures("kernels_cached")
 @pytest.mark.parametrize("sig", REVIEWED, ids=[signal_name(s) for s in REVIEWED])
-def test_reviewed_signals_stop_safely(
-    sig: int, tmp_path: Path, processes: list[SeatctlProcess]
-) -> None:
+def test_reviewed_signals_stop_safely(sig: int, tmp_path: Path, processes: list[Daemon]) -> None:
     _signal_stops_safely(sig, tmp_path, processes)
 
 
@@ -118,7 +116,7 @@ def test_reviewed_signals_stop_safely(
     ids=[signal_name(s) for s in TERMINATING_SIGNALS if s not in REVIEWED],
 )
 def test_every_terminating_signal_stops_safely(
-    sig: int, tmp_path: Path, processes: list[SeatctlProcess]
+    sig: int, tmp_path: Path, processes: list[Daemon]
 ) -> None:
     _signal_stops_safely(sig, tmp_path, processes)
 
@@ -128,7 +126,7 @@ def test_every_terminating_signal_stops_safely(
     "second", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"]
 )
 def test_second_signal_during_the_stop_keeps_the_summary(
-    second: int, tmp_path: Path, processes: list[SeatctlProcess]
+    second: int, tmp_path: Path, processes: list[Daemon]
 ) -> None:
     daemon, record, applied = _start_sim(tmp_path, processes)
     time.sleep(0.3)
@@ -144,27 +142,27 @@ def test_second_signal_during_the_stop_keeps_the_summary(
 
 @pytest.mark.usefixtures("kernels_cached")
 def test_signal_during_activation_stops_before_anything_is_enabled(
-    tmp_path: Path, processes: list[SeatctlProcess]
+    tmp_path: Path, processes: list[Daemon]
 ) -> None:
     # A 5 s offset window: the signal lands while the sensors are still being zeroed.
     daemon, _record, applied = _start_sim(
         tmp_path, processes, "--set", "estimator.offset_window_s=5", activate=False
     )
     deadline = time.monotonic() + 120
-    while not any(e.kind == "write" for e in read_sim_amplifier_log(applied)):
+    while not any(e.kind == "write" for e in read_applied_log(applied)):
         assert daemon.proc.poll() is None and time.monotonic() < deadline, "no activation"
         time.sleep(0.01)
     daemon.proc.send_signal(signal.SIGHUP)
     code, out, err = daemon.finish(timeout_s=30.0)
     payload = _assert_safe_stop("SIGHUP", code, out, err, applied, None)
     assert payload["ticks"] == 0
-    assert all(e.kind != "enable" for e in read_sim_amplifier_log(applied))
+    assert all(e.kind != "enable" for e in read_applied_log(applied))
 
 
 # -- a stall -------------------------------------------------------------------------
 
 
-def _stall(daemon: SeatctlProcess) -> float:
+def _stall(daemon: Daemon) -> float:
     """``kill -STOP``, wait, ``kill -CONT``; returns the monotonic time of the resume."""
     daemon.proc.send_signal(signal.SIGSTOP)
     time.sleep(STALL_S)
@@ -189,7 +187,7 @@ def _assert_stall_summary(payload: dict[str, object]) -> None:
     )
 
 
-def _sim_current_at(events: list[SimAmplifierEvent], t_s: float) -> float:
+def _sim_current_at(events: list[AmplifierEvent], t_s: float) -> float:
     """What the sim amplifier applied at ``t_s`` (its log holds only the changes)."""
     value = 0.0
     for e in events:
@@ -208,12 +206,12 @@ def _wait_until(condition: Callable[[], bool], what: str, timeout_s: float = 10.
 
 @pytest.mark.usefixtures("kernels_cached")
 def test_stall_on_the_sim_backend_latches_zero_amps_until_rearmed(
-    tmp_path: Path, processes: list[SeatctlProcess]
+    tmp_path: Path, processes: list[Daemon]
 ) -> None:
     daemon, _record, applied = _start_sim(tmp_path, processes)
 
     def armed_for_50_ms() -> bool:
-        events = read_sim_amplifier_log(applied)
+        events = read_applied_log(applied)
         return _sim_current_at(events, time.monotonic()) == 1.0 and (
             time.monotonic() - events[-1].t_s > 0.05
         )
@@ -224,14 +222,14 @@ def test_stall_on_the_sim_backend_latches_zero_amps_until_rearmed(
     def rearmed() -> bool:
         return any(
             e.t_s > resumed and e.kind == "write" and e.applied_a == 1.0
-            for e in read_sim_amplifier_log(applied)
+            for e in read_applied_log(applied)
         )
 
     _wait_until(rearmed, "never re-armed after the stall")
     daemon.proc.send_signal(signal.SIGTERM)
     code, out, err = daemon.finish(timeout_s=30.0)
     payload = _assert_safe_stop("SIGTERM", code, out, err, applied, None)
-    events = read_sim_amplifier_log(applied)
+    events = read_applied_log(applied)
     after = [e for e in events if e.t_s > resumed]
     # 1 A before the stop; 0 A from the first write after the resume (the amplifier logs
     # only changes) until the re-arm run of fresh ticks is over.
@@ -246,26 +244,26 @@ def test_stall_on_the_sim_backend_latches_zero_amps_until_rearmed(
 
 @pytest.mark.usefixtures("kernels_cached")
 def test_stall_on_udp_discards_the_backlog_and_latches_zero_amps(
-    tmp_path: Path, processes: list[SeatctlProcess]
+    tmp_path: Path, processes: list[Daemon]
 ) -> None:
     host_port, target_port = free_udp_port(), free_udp_port()
     config = str(REPO / "configs" / "rig-udp.yaml")
     link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
             "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
     status = tmp_path / "fake.jsonl"
-    fake = SeatctlProcess(
+    fake = Daemon(
         ["fake-target", "--config", config, *PASSIVE, *link, "--status-file", str(status),
          "--duration", "120"],
-        daemon_env(),
+        child_env(),
     )  # fmt: skip
     processes.append(fake)
     deadline = time.monotonic() + 120
     while not any(e["event"] == "start" for e in read_json_lines(status)):
         assert fake.proc.poll() is None and time.monotonic() < deadline, "fake did not start"
         time.sleep(0.05)
-    daemon = SeatctlProcess(
+    daemon = Daemon(
         ["run", "--config", config, "--backend", "udp", "--json", *PASSIVE, *link],
-        daemon_env(),
+        child_env(),
     )
     processes.append(daemon)
     daemon.wait_activated()
@@ -299,19 +297,19 @@ def test_stall_on_udp_discards_the_backlog_and_latches_zero_amps(
 
 @pytest.mark.usefixtures("kernels_cached")
 def test_hangup_during_a_real_time_calibration_trial_stops_it_safely(
-    tmp_path: Path, processes: list[SeatctlProcess]
+    tmp_path: Path, processes: list[Daemon]
 ) -> None:
     # calibrate-delay on a backend runs each trial through the daemon: same guarantee.
     applied = tmp_path / "amplifier.log"
-    sweep = SeatctlProcess(
+    sweep = Daemon(
         ["calibrate-delay", "--sequential", "--set", "runtime.clock=real",
          "--tau-min", "0", "--tau-max", "0.04", "--tau-step", "0.02", "--refine-step", "0",
          "--settle", "1", "--measure", "2", "--pause", "0.2", "--json"],
-        daemon_env(**{APPLIED_LOG_ENV: str(applied)}),
+        child_env(**{APPLIED_LOG_ENV: str(applied)}),
     )  # fmt: skip
     processes.append(sweep)
     deadline = time.monotonic() + 120
-    while not any(e.kind == "enable" for e in read_sim_amplifier_log(applied)):
+    while not any(e.kind == "enable" for e in read_applied_log(applied)):
         assert sweep.proc.poll() is None and time.monotonic() < deadline, "no trial started"
         time.sleep(0.02)
     time.sleep(0.3)  # inside the first trial, the amplifier enabled
@@ -320,5 +318,5 @@ def test_hangup_during_a_real_time_calibration_trial_stops_it_safely(
     assert code == 130, err[-3000:]  # an interrupted sweep, with its partial table
     payload = json.loads(out)
     assert payload["complete"] is False and payload["stopped_by"] == "SIGHUP"
-    events = read_sim_amplifier_log(applied)
+    events = read_applied_log(applied)
     assert events[-1].kind == "safe" and events[-1].enabled is False

@@ -2,24 +2,17 @@
 
 from __future__ import annotations
 
-import subprocess
 from collections.abc import Iterator
 
 import pytest
 import structlog
-from run_helpers import child_env, seatctl_command
+from seatctl_children import warm_kernels
 
 
 @pytest.fixture(scope="session")
 def warm_caches() -> None:
     """Run the daemon once so numba's on-disk caches are filled before anything is timed."""
-    subprocess.run(
-        [*seatctl_command(), "run", "--backend", "sim", "--duration", "0.5", "--json"],
-        env=child_env(),
-        capture_output=True,
-        timeout=600,
-        check=True,
-    )
+    warm_kernels()
 
 
 @pytest.fixture(autouse=True)

@@ -7,7 +7,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from run_helpers import child_env, seatctl_command
+from seatctl_children import child_env, seatctl_command
 
 KEY = "backend.udp.auth_key_file"
 

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from run_helpers import child_env, seatctl_command
+from seatctl_children import child_env, seatctl_command
 
 import seatctl.runtime.loop
 from drivers.sim import APPLIED_LOG_ENV, SimBackend

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from run_helpers import Daemon, child_env
+from seatctl_children import Daemon, child_env
 
 WATCHDOG_USEC = 200_000
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import Daemon, child_env, json_payload, read_applied_log
+from seatctl_children import Daemon, child_env, json_payload, read_applied_log
 
 from drivers.sim import APPLIED_LOG_ENV
 from seatctl.commands.report import write_report

@@ -13,7 +13,7 @@ import subprocess
 import time
 
 import pytest
-from run_helpers import child_env, json_payload, seatctl_command
+from seatctl_children import child_env, json_payload, seatctl_command
 
 TEN_S = ["run", "--backend", "sim", "--duration", "10"]
 

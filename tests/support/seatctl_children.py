@@ -1,10 +1,13 @@
-"""Real ``seatctl run`` and ``seatctl fake-target`` processes for the loop's attack replays.
+"""Real ``seatctl`` child processes for the tests: the daemon, the fake target, their logs.
 
-Imported by name (pytest puts this folder on sys.path; the tests are not a package). The
-daemon logs JSON lines on stderr when stderr is not a terminal; a reader thread keeps them
-and notes when ``activated`` arrived. The sim backend's amplifier logs its own state
-changes to ``SEATCTL_SIM_APPLIED_LOG`` and the fake target every applied current to its
-``--status-file``: that is where a test reads what reached the coil.
+One helper for the whole test tree, imported by name: ``pyproject.toml`` puts
+``tests/support`` on pytest's ``sys.path`` (the tests are not a package).
+
+The daemon logs JSON lines on stderr when stderr is not a terminal; a reader thread keeps
+them and notes when the ``activated`` line arrived. With ``SEATCTL_SIM_APPLIED_LOG`` the
+sim backend's amplifier appends its state changes to a file (see :mod:`drivers.sim`),
+which is how a test sees the last current written by a process it killed; the fake
+target writes every applied current to its ``--status-file``.
 """
 
 from __future__ import annotations
@@ -33,8 +36,9 @@ def seatctl_command() -> list[str]:
     return [sys.executable, "-m", "seatctl.cli"]
 
 
-def daemon_env(**extra: str) -> dict[str, str]:
-    """This environment without systemd's variables or an inherited applied log."""
+def child_env(**extra: str) -> dict[str, str]:
+    """This environment without systemd's variables or an inherited applied log, plus
+    ``extra``."""
     env = {
         k: v
         for k, v in os.environ.items()
@@ -45,10 +49,10 @@ def daemon_env(**extra: str) -> dict[str, str]:
 
 
 def warm_kernels() -> None:
-    """Fill numba's on-disk caches so no test waits for a compile it did not time."""
+    """Run the daemon once so numba's on-disk caches are filled before anything is timed."""
     subprocess.run(
-        [*seatctl_command(), "run", "--backend", "sim", "--duration", "0.3", "--json"],
-        env=daemon_env(),
+        [*seatctl_command(), "run", "--backend", "sim", "--duration", "0.5", "--json"],
+        env=child_env(),
         capture_output=True,
         timeout=600,
         check=True,
@@ -62,10 +66,19 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-class SeatctlProcess:
-    """A ``seatctl`` child with its stderr read line by line in the background."""
+class Daemon:
+    """A running ``seatctl`` child with its stderr read line by line in the background.
+
+    Parameters
+    ----------
+    args
+        Arguments after ``seatctl``.
+    env
+        Environment of the child (see :func:`child_env`).
+    """
 
     def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.launched_monotonic_s = time.monotonic()
         self.proc = subprocess.Popen(
             [*seatctl_command(), *args],
             stdout=subprocess.PIPE,
@@ -75,6 +88,7 @@ class SeatctlProcess:
         )
         self.stderr_lines: list[str] = []
         self.activated = threading.Event()
+        self.activated_seen_s = float("nan")
         self._reader = threading.Thread(target=self._read_stderr, daemon=True)
         self._reader.start()
 
@@ -82,7 +96,8 @@ class SeatctlProcess:
         assert self.proc.stderr is not None
         for line in self.proc.stderr:
             self.stderr_lines.append(line)
-            if '"activated"' in line:
+            if not self.activated.is_set() and '"activated"' in line:
+                self.activated_seen_s = time.monotonic()
                 self.activated.set()
 
     def wait_activated(self, timeout_s: float = 120.0) -> None:
@@ -96,7 +111,7 @@ class SeatctlProcess:
                     + "".join(self.stderr_lines)
                 )
 
-    def finish(self, timeout_s: float = 60.0) -> tuple[int, str, str]:
+    def finish(self, timeout_s: float = 120.0) -> tuple[int, str, str]:
         """Wait for exit; returns ``(returncode, stdout, stderr)``."""
         try:
             out, _ = self.proc.communicate(timeout=timeout_s)
@@ -108,25 +123,26 @@ class SeatctlProcess:
         return self.proc.returncode, out, "".join(self.stderr_lines)
 
     def kill(self) -> None:
-        """Make sure the child is gone (teardown)."""
+        """Make sure the child is gone (test teardown)."""
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
 
 
 @dataclass(frozen=True, slots=True)
-class SimAmplifierEvent:
-    """One line of the sim amplifier's own log (``SEATCTL_SIM_APPLIED_LOG``)."""
+class AmplifierEvent:
+    """One line of the sim amplifier's state log (``SEATCTL_SIM_APPLIED_LOG``)."""
 
     t_s: float
     kind: str  # "write", "enable" or "safe"
+    commanded_a: float
     applied_a: float
     enabled: bool
 
 
-def read_sim_amplifier_log(path: Path) -> list[SimAmplifierEvent]:
-    """Parse the sim amplifier's log (a torn last line is ignored)."""
-    events: list[SimAmplifierEvent] = []
+def read_applied_log(path: Path) -> list[AmplifierEvent]:
+    """Parse the file ``SEATCTL_SIM_APPLIED_LOG`` named (a torn last line is ignored)."""
+    events: list[AmplifierEvent] = []
     if not path.exists():
         return events
     for line in path.read_text().splitlines():
@@ -134,10 +150,12 @@ def read_sim_amplifier_log(path: Path) -> list[SimAmplifierEvent]:
         try:
             if parts[1] == "write":
                 events.append(
-                    SimAmplifierEvent(float(parts[0]), "write", float(parts[4]), parts[6] == "1")
+                    AmplifierEvent(
+                        float(parts[0]), "write", float(parts[2]), float(parts[4]), parts[6] == "1"
+                    )
                 )
             else:
-                events.append(SimAmplifierEvent(float(parts[0]), parts[1], 0.0, parts[3] == "1"))
+                events.append(AmplifierEvent(float(parts[0]), parts[1], 0.0, 0.0, parts[3] == "1"))
         except (IndexError, ValueError):
             continue
     return events
@@ -148,9 +166,15 @@ def read_json_lines(path: Path) -> list[dict[str, Any]]:
     events: list[dict[str, Any]] = []
     if not path.exists():
         return events
-    for line in path.read_text().splitlines():
+    for line in path.read_text(encoding="utf-8").splitlines():
         try:
             events.append(json.loads(line))
-        except json.JSONDecodeError:
+        except json.JSONDecodeError:  # a line still being written
             continue
     return events
+
+
+def json_payload(stdout: str) -> dict[str, Any]:
+    """The ``--json`` object printed on stdout."""
+    payload: dict[str, Any] = json.loads(stdout)
+    return payload
