@@ -22,9 +22,6 @@ is read from the fake's own log, never from the host.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
 import subprocess
 import sys
 import time
@@ -37,6 +34,7 @@ from typing import Any
 
 import can
 import pytest
+from seatctl_children import child_env, free_udp_port, running_fake_target
 
 from drivers.fakes.can_board import FakeCanBoard
 from drivers.fakes.far_end import EventLog, FarEnd
@@ -64,17 +62,6 @@ def _seatctl(*args: str) -> list[str]:
     return [sys.executable, "-m", "seatctl.cli", *args]
 
 
-def _env() -> dict[str, str]:
-    drop = ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID", "SEATCTL_SIM_APPLIED_LOG")
-    return {k: v for k, v in os.environ.items() if k not in drop}
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 # -- item 1: the offset that put 2.5 A on the coil ----------------------------------------
 
 
@@ -90,7 +77,7 @@ def test_an_offset_beyond_the_dac_is_refused_before_anything_is_energised(
         args += ["--duration", "1"]
     else:
         args += ["--backend", "udp"]
-    out = subprocess.run(_seatctl(command, *args), cwd=REPO, env=_env(), capture_output=True,
+    out = subprocess.run(_seatctl(command, *args), cwd=REPO, env=child_env(), capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert out.returncode == 2, out.stderr[-2000:]
     # The message names the key, the DAC range the keys give, and the current it made.
@@ -112,33 +99,19 @@ def udp_commissioning(tmp_path_factory: pytest.TempPathFactory) -> _Commissionin
     """README commissioning step 2 with a measured, non-zero offset: ``seatctl
     fake-target`` and ``seatctl run`` as two processes, 1.5 A, then the safe stop."""
     tmp = tmp_path_factory.mktemp("commissioning")
-    host_port, target_port = _free_udp_port(), _free_udp_port()
+    host_port, target_port = free_udp_port(), free_udp_port()
     link = ["--config", str(RIG["udp"]), "--set", "backend.amplifier.offset_v=0.37",
             "--set", f"backend.udp.bind=127.0.0.1:{host_port}",
             "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
     status = tmp / "fake.jsonl"
-    fake = subprocess.Popen(_seatctl("fake-target", *link, "--status-file", str(status)),
-                            cwd=REPO, env=_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)  # fmt: skip
-    try:
-        deadline = time.monotonic() + 120
-        while not (status.exists() and '"start"' in status.read_text()):
-            assert fake.poll() is None and time.monotonic() < deadline, "fake did not start"
-            time.sleep(0.05)
+    with running_fake_target(link, status):
         run = subprocess.run(_seatctl("run", *link, "--backend", "udp", *CASE,
                                       "--duration", "1.5", "--json"),
-                             cwd=REPO, env=_env(), capture_output=True, text=True,
+                             cwd=REPO, env=child_env(), capture_output=True, text=True,
                              timeout=300)  # fmt: skip
         stop_t = time.monotonic()
         assert run.returncode == 0, run.stderr[-3000:]
         time.sleep(0.3)  # well past the far end's 50 ms heartbeat
-    finally:
-        fake.send_signal(signal.SIGTERM)
-        try:
-            fake.wait(30)
-        except subprocess.TimeoutExpired:
-            fake.kill()
-            fake.wait()
     events = [json.loads(line) for line in status.read_text().splitlines()]
     return _Commissioning(events, json.loads(run.stdout), stop_t)
 
@@ -189,7 +162,7 @@ def _fake_far_end(kind: str, *fake_overrides: str) -> Iterator[_Rig]:
     cleanup: list[Callable[[], None]] = []
     fake: Any
     if kind == "udp":
-        host_port, target_port = _free_udp_port(), _free_udp_port()
+        host_port, target_port = free_udp_port(), free_udp_port()
         sets = [f"backend.udp.bind=127.0.0.1:{host_port}",
                 f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
         config = load_config(RIG["udp"], [*sets, *fake_overrides])
@@ -227,7 +200,7 @@ class _Daemon:
     def __init__(self, rig: _Rig, duration_s: float) -> None:
         self.proc = subprocess.Popen(
             _seatctl("run", *rig.args, *CASE, "--duration", str(duration_s), "--json"),
-            cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            cwd=REPO, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
 
     def result(self, timeout_s: float = 300.0) -> dict[str, Any]:

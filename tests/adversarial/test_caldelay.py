@@ -17,24 +17,17 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
+from seatctl_children import free_udp_port, read_json_lines, running_fake_target
 
 REPO = Path(__file__).resolve().parents[2]
 RIG = REPO / "configs" / "rig-udp.yaml"
 SEATCTL = [sys.executable, "-m", "seatctl.cli"]
-
-
-def _port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.mark.slow
@@ -68,24 +61,11 @@ def test_default_run_reports_the_delay_and_a_flat_score_not_a_choice(
     assert out["tau_s"] == pytest.approx(2 * out["delay_s"], abs=6e-4)
 
 
-def _events(path: Path) -> list[dict[str, Any]]:
-    if not path.exists():
-        return []
-    lines = path.read_text(encoding="utf-8").splitlines()
-    out = []
-    for line in lines:
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:  # a line still being written
-            continue
-    return out
-
-
 @pytest.mark.slow
 def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far_end(
     tmp_path: Path,
 ) -> None:
-    target_port, host_port = _port(), _port()
+    target_port, host_port = free_udp_port(), free_udp_port()
     link = [
         "--set",
         f"backend.udp.peer=127.0.0.1:{target_port}",
@@ -93,27 +73,9 @@ def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far
         f"backend.udp.bind=127.0.0.1:{host_port}",
     ]
     status = tmp_path / "far.jsonl"
-    fake = subprocess.Popen(
-        [
-            *SEATCTL,
-            "fake-target",
-            "--config",
-            str(RIG),
-            *link,
-            "--status-file",
-            str(status),
-            "--set",
-            "excitation.name=harmonic",
-            "--set",
-            "excitation.duration_s=600",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        time.sleep(1.0)
-        assert fake.poll() is None
+    fake_args = ["--config", str(RIG), *link, "--set", "excitation.name=harmonic",
+                 "--set", "excitation.duration_s=600"]  # fmt: skip
+    with running_fake_target(fake_args, status):
         cal = subprocess.Popen(
             [*SEATCTL, "calibrate-delay", "--config", str(RIG), *link, "--probe", "30", "--json"],
             stdout=subprocess.PIPE,
@@ -123,7 +85,9 @@ def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far
         # Wait until the pattern has switched current on a few times at the far end.
         deadline = time.monotonic() + 60.0
         while time.monotonic() < deadline and cal.poll() is None:
-            on = [e for e in _events(status) if e["event"] == "applied" and e["current_a"] > 0]
+            on = [
+                e for e in read_json_lines(status) if e["event"] == "applied" and e["current_a"] > 0
+            ]
             if len(on) >= 5:
                 break
             time.sleep(0.05)
@@ -132,9 +96,6 @@ def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far
         signalled = time.monotonic()
         stdout, stderr = cal.communicate(timeout=30)
         time.sleep(0.3)
-    finally:
-        fake.send_signal(signal.SIGTERM)
-        fake.wait(timeout=10)
     assert cal.returncode == 130, stderr
     out = json.loads(stdout)
     assert out["complete"] is False and out["stopped_by"] == "SIGTERM"
@@ -143,7 +104,7 @@ def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far
     assert out["probe"]["amplifier_enabled_at_exit"] is False
     assert out["delay_s"] is None and out["tau_s"] is None
     assert out["passive"] is None and out["table"] == []  # nothing started after it
-    events = _events(status)
+    events = read_json_lines(status)
     applied = [e for e in events if e["event"] == "applied"]
     assert any(e["current_a"] > 0.0 for e in applied if e["t"] < signalled)
     # What reached the "hardware" after the signal, from the far end's own log: the last

@@ -8,7 +8,6 @@ import itertools
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,6 +16,7 @@ from typing import Any
 
 import pytest
 import yaml
+from seatctl_children import free_udp_port, read_json_lines, running_fake_target
 
 from seatctl.cli import main
 from seatctl.config import default_config_path, load_config
@@ -190,10 +190,6 @@ def test_bad_usage_exits_2_with_a_message(
 # -- real time, real signals -----------------------------------------------------------
 
 
-def _events(path: Path) -> list[dict[str, Any]]:
-    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line]
-
-
 def _current_at(events: list[dict[str, Any]], t: float) -> float:
     current = 0.0
     for event in events:
@@ -259,12 +255,6 @@ def test_ctrl_c_on_a_real_time_sweep_stops_safely_and_prints_the_partial_table(
         assert row["final_current_a"] == 0.0 and row["amplifier_enabled_at_exit"] is False
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _fake_target_available() -> bool:
     probe = subprocess.run([*SEATCTL, "fake-target", "--help"], capture_output=True, text=True)
     return probe.returncode == 0
@@ -276,7 +266,7 @@ def test_short_sweep_on_the_fake_udp_target_keeps_0_a_between_runs_and_after_ctr
 ) -> None:
     if not _fake_target_available():
         pytest.skip("`seatctl fake-target` is not available in this checkout yet")
-    target_port, host_port = _free_udp_port(), _free_udp_port()
+    target_port, host_port = free_udp_port(), free_udp_port()
     link = [
         "--set",
         f"backend.udp.peer=127.0.0.1:{target_port}",
@@ -285,27 +275,9 @@ def test_short_sweep_on_the_fake_udp_target_keeps_0_a_between_runs_and_after_ctr
     ]
     rig = str(Path(__file__).resolve().parents[2] / "configs" / "rig-udp.yaml")
     status = tmp_path / "fake.jsonl"
-    fake = subprocess.Popen(
-        [
-            *SEATCTL,
-            "fake-target",
-            "--config",
-            rig,
-            *link,
-            "--status-file",
-            str(status),
-            "--set",
-            "excitation.name=harmonic",
-            "--set",
-            "excitation.duration_s=600",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        time.sleep(1.0)
-        assert fake.poll() is None, fake.stderr.read() if fake.stderr else ""
+    fake_args = ["--config", rig, *link, "--set", "excitation.name=harmonic",
+                 "--set", "excitation.duration_s=600"]  # fmt: skip
+    with running_fake_target(fake_args, status):
         sweep = [
             *SEATCTL,
             "calibrate-delay",
@@ -352,10 +324,7 @@ def test_short_sweep_on_the_fake_udp_target_keeps_0_a_between_runs_and_after_ctr
         partial = json.loads(stdout)
         assert partial["complete"] is False and partial["stopped_by"] == "SIGINT"
         time.sleep(0.5)
-    finally:
-        fake.send_signal(signal.SIGTERM)
-        fake.wait(timeout=10)
-    events = _events(status)
+    events = read_json_lines(status)
     assert any(e["event"] == "applied" and e["current_a"] > 0.0 for e in events)  # it ran
     # What reached the "hardware", from the far end's own log: 0 A in every pause ...
     margin = 0.01

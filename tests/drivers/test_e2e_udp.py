@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
 from drivers_support import PYTHON, REPO, free_udp_port
+from seatctl_children import running_fake_target
 
 RIG = REPO / "configs" / "rig-udp.yaml"
 METRICS = ("fw_rms", "vdv", "rms_rd", "seat", "i_mean")
@@ -69,27 +69,13 @@ def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
     link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
             "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
     status = tmp_path / "fake.jsonl"
-    fake = subprocess.Popen(
-        _seatctl("fake-target", "--config", str(RIG), *CASE, *link, "--status-file", str(status),
-                 "--duration", "300"),
-        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
-    try:
-        deadline = time.monotonic() + 60
-        while not (status.exists() and '"start"' in status.read_text()):
-            assert fake.poll() is None and time.monotonic() < deadline, "fake did not start"
-            time.sleep(0.05)
+    fake_args = ["--config", str(RIG), *CASE, *link, "--duration", "300"]
+    with running_fake_target(fake_args, status, start_timeout_s=60):
         run = subprocess.run(
             _seatctl("run", "--config", str(RIG), "--backend", "udp", *CASE, *link,
                      "--set", "runtime.input_timeout_s=0.02", "--duration", "30", "--json"),
             cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
         assert run.returncode == 0, run.stderr[-3000:]
-    finally:
-        fake.send_signal(signal.SIGTERM)
-        try:
-            fake.wait(30)
-        except subprocess.TimeoutExpired:
-            fake.kill()
-            fake.wait()
     sim = subprocess.run(
         _seatctl("run", "--config", str(RIG), "--backend", "sim", "--clock", "virtual",
                  "--pacing", "clock", *CASE, "--duration", "30", "--json"),
@@ -188,28 +174,14 @@ def test_fake_target_and_daemon_run_closed_loop_with_a_link_key(tmp_path: Path) 
             "--set", f"backend.udp.auth_key_file={key_file}",
             "--set", "runtime.input_timeout_s=0.02"]  # fmt: skip
     status = tmp_path / "fake.jsonl"
-    fake = subprocess.Popen(
-        _seatctl("fake-target", "--config", str(RIG), *link, "--status-file", str(status),
-                 "--duration", "120"),
-        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
-    try:
-        deadline = time.monotonic() + 60
-        while not (status.exists() and '"start"' in status.read_text()):
-            assert fake.poll() is None and time.monotonic() < deadline, "fake did not start"
-            time.sleep(0.05)
+    fake_args = ["--config", str(RIG), *link, "--duration", "120"]
+    with running_fake_target(fake_args, status, start_timeout_s=60) as fake:
         run = subprocess.run(
             _seatctl("run", "--config", str(RIG), "--backend", "udp", *link, "--duration", "2",
                      "--json"),
             cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
         assert run.returncode == 0, run.stderr[-3000:]
-    finally:
-        fake.send_signal(signal.SIGTERM)
-        try:
-            _, fake_err = fake.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            fake.kill()
-            _, fake_err = fake.communicate()
-    assert "authenticated link" in fake_err
+    assert "authenticated link" in fake.stderr
     result = json.loads(run.stdout)
     counters = result["backend_counters"]
     events = [json.loads(line) for line in status.read_text().splitlines()]

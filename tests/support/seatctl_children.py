@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -178,3 +181,75 @@ def json_payload(stdout: str) -> dict[str, Any]:
     """The ``--json`` object printed on stdout."""
     payload: dict[str, Any] = json.loads(stdout)
     return payload
+
+
+class FakeTargetChild:
+    """A ``seatctl fake-target`` child; ``stderr`` holds what it said once it has exited."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        self.proc = proc
+        self.stderr = ""
+        self._stopped = False
+
+    def stop(self) -> None:
+        """SIGTERM (its safe stop), SIGKILL after 30 s; keeps its stderr."""
+        if self._stopped:
+            return
+        self._stopped = True
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            _, err = self.proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            _, err = self.proc.communicate()
+        self.stderr = err or ""
+
+
+@contextmanager
+def running_fake_target(
+    args: Sequence[str],
+    status_file: Path,
+    *,
+    env: dict[str, str] | None = None,
+    start_timeout_s: float = 120.0,
+) -> Iterator[FakeTargetChild]:
+    """A ``seatctl fake-target`` child, up once its status file has its ``start`` line.
+
+    Parameters
+    ----------
+    args
+        Arguments after ``fake-target`` (config, link, case), without ``--status-file``.
+    status_file
+        Where the fake writes its events; read it after the block for what it applied.
+    env
+        Environment of the child (default :func:`child_env`).
+    start_timeout_s
+        How long the fake may take to write ``start`` (numba compiles on a cold cache).
+
+    Yields
+    ------
+    FakeTargetChild
+        The child; on leaving the block it is stopped (:meth:`FakeTargetChild.stop`), so
+        its safe stop has run when the status file is read.
+    """
+    fake = FakeTargetChild(
+        subprocess.Popen(
+            [*seatctl_command(), "fake-target", *args, "--status-file", str(status_file)],
+            cwd=REPO,
+            env=child_env() if env is None else env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    )
+    try:
+        deadline = time.monotonic() + start_timeout_s
+        while not (status_file.exists() and '"start"' in status_file.read_text()):
+            if fake.proc.poll() is not None or time.monotonic() > deadline:
+                fake.stop()
+                raise AssertionError(f"fake target did not start:\n{fake.stderr}")
+            time.sleep(0.05)
+        yield fake
+    finally:
+        fake.stop()
