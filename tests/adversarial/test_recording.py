@@ -14,14 +14,13 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import h5py
 import pytest
+from tmpfs_mount import mounted_tmpfs
 
 #: A damaged file must be refused within this (before the fix: > 10 minutes).
 REFUSE_WITHIN_S = 60.0
@@ -194,24 +193,6 @@ def test_report_out_where_nothing_can_be_written_exits_2(daemon_recording: Path,
 # -- item 6: a full disk while recording -------------------------------------------------
 
 
-@contextmanager
-def _tmpfs(directory: Path, options: str) -> Iterator[Path]:
-    """A real tmpfs mounted on ``directory`` for the test (skips where mount is refused)."""
-    directory.mkdir(parents=True, exist_ok=True)
-    mounted = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(directory)],
-        capture_output=True,
-        text=True,
-    )
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here (needs root): {mounted.stderr.strip()}")
-    try:
-        yield directory
-    finally:
-        if subprocess.run(["umount", str(directory)], capture_output=True).returncode != 0:
-            subprocess.run(["umount", "-l", str(directory)], capture_output=True)
-
-
 def _events(stderr: str) -> list[dict[str, Any]]:
     out = []
     for line in stderr.splitlines():
@@ -228,7 +209,7 @@ def _amplifier_log(path: Path) -> list[list[str]]:
 
 def test_full_disk_while_recording_is_loud_and_never_costs_the_stop(tmp_path: Path) -> None:
     applied = tmp_path / "amplifier.log"
-    with _tmpfs(tmp_path / "tiny", "size=400k") as tiny:
+    with mounted_tmpfs(tmp_path / "tiny", "size=400k") as tiny:
         record = tiny / "run.h5"
         env = {**_env(), "SEATCTL_SIM_APPLIED_LOG": str(applied)}
         done = subprocess.run(
@@ -313,5 +294,5 @@ def test_record_where_nothing_can_be_recorded_exits_2_before_energising(
 
 
 def test_record_into_a_read_only_filesystem_exits_2_before_energising(tmp_path: Path) -> None:
-    with _tmpfs(tmp_path / "ro", "ro,size=100k") as folder:
+    with mounted_tmpfs(tmp_path / "ro", "ro,size=100k") as folder:
         _refused_before_energising(tmp_path, str(folder / "run.h5"), "Read-only file system")

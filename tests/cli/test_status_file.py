@@ -4,12 +4,12 @@ error while running stops the target with a message instead of a traceback."""
 from __future__ import annotations
 
 import os
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from tmpfs_mount import mounted_tmpfs
 
 from seatctl.commands.status_file import StatusStream, open_status_file
 from seatctl.errors import InputFileError, SeatctlError
@@ -18,19 +18,8 @@ from seatctl.errors import InputFileError, SeatctlError
 @pytest.fixture
 def small_tmpfs(tmp_path: Path) -> Iterator[Path]:
     """A real 8 KiB tmpfs, so that writing to it fills the file system."""
-    mount_point = tmp_path / "small"
-    mount_point.mkdir()
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=8k", "tmpfs", str(mount_point)],
-        capture_output=True,
-        text=True,
-    )
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
-    try:
+    with mounted_tmpfs(tmp_path / "small", "size=8k") as mount_point:
         yield mount_point
-    finally:
-        subprocess.run(["umount", "-l", str(mount_point)], check=False)
 
 
 def test_a_directory_is_refused(tmp_path: Path) -> None:

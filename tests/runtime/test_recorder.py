@@ -11,14 +11,13 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 import pytest
+from tmpfs_mount import mounted_tmpfs
 
 from seatctl import __version__
 from seatctl.config import load_config
@@ -255,25 +254,8 @@ def test_stats_before_close_count_appends(tmp_path: Path) -> None:
     assert os.path.getsize(tmp_path / "r.h5") > 0
 
 
-@contextmanager
-def _tiny_tmpfs(directory: Path, size: str) -> Iterator[Path]:
-    directory.mkdir()
-    mounted = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(directory)],
-        capture_output=True,
-        text=True,
-    )
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here (needs root): {mounted.stderr.strip()}")
-    try:
-        yield directory
-    finally:
-        if subprocess.run(["umount", str(directory)], capture_output=True).returncode != 0:
-            subprocess.run(["umount", "-l", str(directory)], capture_output=True)
-
-
 def test_a_full_disk_is_reported_in_the_stats_not_raised(tmp_path: Path) -> None:
-    with _tiny_tmpfs(tmp_path / "tiny", "200k") as tiny:
+    with mounted_tmpfs(tmp_path / "tiny", "size=200k") as tiny:
         path = tiny / "full.h5"
         rec = Recorder(path, CHANNELS, {"period_s": 0.001}, drop_when_behind=False)
         row = np.zeros(len(CHANNELS))
