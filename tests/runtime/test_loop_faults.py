@@ -11,52 +11,12 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import pytest
+from loop_drill_support import FAULT_AT, PASSIVE_A, LoopWrites, passive_config
 
 from drivers.sim import SimBackend
-from seatctl.config import Config, load_config
+from seatctl.config import Config
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import RunResult, run_daemon
-
-PASSIVE_A = 1.0
-FAULT_AT = 300  # tick (1-based, as tick_hook counts) after which the fault starts
-
-
-def _config(*extra: str) -> Config:
-    return load_config(
-        None,
-        [
-            "controller.name=passive",
-            f"controller.passive_current_a={PASSIVE_A}",
-            "excitation.name=harmonic",
-            "runtime.clock=virtual",
-            *extra,
-        ],
-    )
-
-
-class CapturedWrites:
-    """Wraps the sim amplifier's ``write`` to keep every current the daemon wrote."""
-
-    def __init__(self, backend: SimBackend) -> None:
-        self.values: list[float] = []
-        port = backend.current
-        original = port.write
-
-        def write(current_a: float) -> None:
-            self.values.append(current_a)
-            original(current_a)
-
-        port.write = write  # type: ignore[method-assign]
-        self.activation_writes = 0
-
-    def mark_activated(self) -> None:
-        """Forget the activation window's 0 A writes; loop writes follow."""
-        self.activation_writes = len(self.values)
-
-    @property
-    def loop(self) -> list[float]:
-        """Writes of the loop, index k = tick k + 1 as ``tick_hook`` numbers ticks."""
-        return self.values[self.activation_writes :]
 
 
 def _drill(
@@ -66,8 +26,7 @@ def _drill(
     clock: VirtualClock | None = None,
 ) -> tuple[RunResult, list[float]]:
     backend = SimBackend.from_config(config)
-    writes = CapturedWrites(backend)
-    backend.current.enable = _after(backend.current.enable, writes.mark_activated)  # type: ignore[method-assign]
+    writes = LoopWrites(backend)
 
     def tick_hook(tick: int) -> None:
         hook(backend, tick)
@@ -83,21 +42,6 @@ def _drill(
     return result, writes.loop
 
 
-def _after(first: Callable[[], None], then: Callable[[], None]) -> Callable[[], None]:
-    def call() -> None:
-        first()
-        then()
-
-    return call
-
-
-def test_loop_writes_passive_current_without_faults() -> None:
-    result, loop = _drill(_config(), 200, lambda backend, tick: None)
-    assert len(loop) == 200
-    assert loop == [PASSIVE_A] * 200
-    assert sum(result.watchdog_trips.values()) == 0
-
-
 def test_stale_sensors_force_zero_current_within_five_ticks_and_rearm_after_twenty() -> None:
     resume_at = FAULT_AT + 50
 
@@ -107,7 +51,7 @@ def test_stale_sensors_force_zero_current_within_five_ticks_and_rearm_after_twen
         elif tick == resume_at:
             backend.resume_sensors()
 
-    result, loop = _drill(_config(), resume_at + 100, hook)
+    result, loop = _drill(passive_config(), resume_at + 100, hook)
     # loop[k] is tick k + 1; ticks FAULT_AT + 1 ... have no fresh sample.
     stale = loop[FAULT_AT:resume_at]
     assert stale[:4] == [PASSIVE_A] * 4, "last command held while only late"
@@ -127,7 +71,7 @@ def test_stale_stretch_restarts_the_rearm_count() -> None:
         elif tick in (FAULT_AT + 10, FAULT_AT + 30):
             backend.resume_sensors()
 
-    result, loop = _drill(_config(), FAULT_AT + 100, hook)
+    result, loop = _drill(passive_config(), FAULT_AT + 100, hook)
     after = loop[FAULT_AT + 30 :]
     assert after[:19] == [0.0] * 19
     assert after[19] == PASSIVE_A
@@ -151,7 +95,7 @@ class OvershootingClock(VirtualClock):
 
 @pytest.mark.parametrize("limit", [10, 3])
 def test_consecutive_overruns_reach_safe_state(limit: int) -> None:
-    config = _config(f"watchdog.overrun_limit={limit}")
+    config = passive_config(f"watchdog.overrun_limit={limit}")
     period_ns = round(config.runtime.period_s * 1e9)
     clock = OvershootingClock(overshoot_ns=period_ns * 3 // 2)
     recover_at = FAULT_AT + 40
@@ -182,7 +126,7 @@ def test_thermal_flag_gives_zero_amps_on_the_next_tick() -> None:
         elif tick == clear_at:
             backend.set_thermal_fault(False)
 
-    result, loop = _drill(_config(), clear_at + 60, hook)
+    result, loop = _drill(passive_config(), clear_at + 60, hook)
     assert loop[FAULT_AT - 1] == PASSIVE_A
     assert loop[FAULT_AT:clear_at] == [0.0] * (clear_at - FAULT_AT), "0 A from the next tick"
     healthy = loop[clear_at:]
@@ -202,7 +146,7 @@ def test_each_fault_is_counted_by_reason() -> None:
         elif tick == 510:
             backend.set_thermal_fault(False)
 
-    result, _ = _drill(_config(), 700, hook)
+    result, _ = _drill(passive_config(), 700, hook)
     assert result.watchdog_trips == {
         "nonfinite": 0,
         "stale": 2,

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from loop_drill_support import FAULT_AT, PASSIVE_A, LoopWrites, passive_config
 
 from drivers.sim import SimBackend
 from hal import AmplifierStatus, Sample, SensorPort
@@ -28,48 +29,8 @@ from seatctl.runtime.tick import restart_after_stall
 from seatctl.runtime.timing import TimingStats
 from seatctl.runtime.watchdog import is_latched, new_watchdog_state, trip_counts
 
-PASSIVE_A = 1.0
-FAULT_AT = 300  # tick (1-based, as tick_hook counts) after which the fault happens
 STALL_NS = 2_000_000_000
 REARM = 20
-
-
-def _config(*extra: str) -> Config:
-    return load_config(
-        None,
-        [
-            "controller.name=passive",
-            f"controller.passive_current_a={PASSIVE_A}",
-            "excitation.name=harmonic",
-            "runtime.clock=virtual",
-            *extra,
-        ],
-    )
-
-
-class _Writes:
-    """The currents the loop wrote (activation's 0 A writes left out)."""
-
-    def __init__(self, backend: SimBackend) -> None:
-        self.values: list[float] = []
-        self.loop_from = 0
-        port = backend.current
-        write, enable = port.write, port.enable
-
-        def record(current_a: float) -> None:
-            self.values.append(current_a)
-            write(current_a)
-
-        def enabled() -> None:
-            enable()
-            self.loop_from = len(self.values)
-
-        port.write = record  # type: ignore[method-assign]
-        port.enable = enabled  # type: ignore[method-assign]
-
-    @property
-    def loop(self) -> list[float]:
-        return self.values[self.loop_from :]
 
 
 def _run(
@@ -80,7 +41,7 @@ def _run(
 ) -> tuple[RunResult, list[float]]:
     backend = backend or SimBackend.from_config(config)
     clock = VirtualClock()
-    writes = _Writes(backend)
+    writes = LoopWrites(backend)
     result = run_daemon(
         config,
         duration_s=ticks * config.runtime.period_s,
@@ -111,13 +72,13 @@ def test_time_jump_while_asleep_is_a_stall_with_zero_amps_at_once() -> None:
         if tick == FAULT_AT:
             clock.advance(STALL_NS)  # stopped after the write, before the next deadline
 
-    result, loop = _run(_config(), FAULT_AT + 100, hook)
+    result, loop = _run(passive_config(), FAULT_AT + 100, hook)
     _assert_stall_then_rearm(result, loop)
 
 
 def test_time_jump_between_read_and_write_never_writes_the_old_command() -> None:
     # Stopped after the sample was read: the command computed from it is now 2 s old.
-    config = _config()
+    config = passive_config()
     backend = SimBackend.from_config(config)
     armed: list[VirtualClock] = []
     status = backend.current.status
@@ -142,7 +103,7 @@ def test_a_late_tick_short_of_the_stall_limit_is_not_a_stall() -> None:
         if tick == FAULT_AT:
             clock.advance(8 * 1_000_000)  # 8 ms: late, but within stall_periods = 10
 
-    result, loop = _run(_config(), FAULT_AT + 50, hook)
+    result, loop = _run(passive_config(), FAULT_AT + 50, hook)
     assert result.watchdog_trips["stall"] == 0
     assert min(loop) == PASSIVE_A
     assert result.timing["stalls"] == 0
@@ -155,7 +116,7 @@ def test_stall_limit_is_configurable() -> None:
         if tick == FAULT_AT:
             clock.advance(8 * 1_000_000)
 
-    result, loop = _run(_config("watchdog.stall_periods=5"), FAULT_AT + 50, hook)
+    result, loop = _run(passive_config("watchdog.stall_periods=5"), FAULT_AT + 50, hook)
     assert result.watchdog_trips["stall"] == 1
     assert loop[FAULT_AT] == 0.0
 
@@ -167,14 +128,14 @@ def test_stale_is_judged_by_the_age_of_the_newest_sample() -> None:
         if tick == FAULT_AT:
             backend.stop_sensors()
 
-    result, loop = _run(_config("watchdog.stale_age_s=0.012"), FAULT_AT + 40, hook)
+    result, loop = _run(passive_config("watchdog.stale_age_s=0.012"), FAULT_AT + 40, hook)
     assert loop[FAULT_AT : FAULT_AT + 11] == [PASSIVE_A] * 11
     assert loop[FAULT_AT + 11 :] == [0.0] * (len(loop) - FAULT_AT - 11)
     assert result.watchdog_trips["stale"] == 1
 
 
 def test_stale_age_shorter_than_two_periods_is_refused() -> None:
-    config = _config("watchdog.stale_age_s=0.0015")
+    config = passive_config("watchdog.stale_age_s=0.0015")
     with pytest.raises(ConfigError, match=r"watchdog\.stale_age_s"):
         run_daemon(config, duration_s=0.01, handle_signals=False)
 
@@ -194,7 +155,7 @@ class _SequenceRewriter(SensorPort):
 
 
 def _input_paced_run(rewrite: Callable[[int], int]) -> RunResult:
-    config = _config("runtime.pacing=input")
+    config = passive_config("runtime.pacing=input")
     backend = SimBackend.from_config(config)
     port = _SequenceRewriter(backend.sensors, rewrite)
     backend._sensors = port  # type: ignore[assignment]
@@ -272,7 +233,7 @@ def test_restart_after_stall_latches_and_restarts_law_and_filters() -> None:
 
 
 def test_discard_pending_reads_until_nothing_is_left() -> None:
-    backend = SimBackend.from_config(_config())
+    backend = SimBackend.from_config(passive_config())
     assert backend.sensors.discard_pending() == 1  # the sample of this tick
     assert backend.sensors.read(0.0) is None
     backend.current.write(0.0)
