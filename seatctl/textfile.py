@@ -34,6 +34,31 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
+def require_recording_path(path: str | Path, *, missing: str = "no such file") -> None:
+    """Refuse a recording path that is missing or not a regular file, before opening it.
+
+    Parameters
+    ----------
+    path
+        The recording as the user named it (the message quotes it so).
+    missing
+        The problem stated when the path does not exist.
+
+    Raises
+    ------
+    InputFileError
+        When the path is missing, a directory, or not a regular file (a FIFO or a device:
+        reading one would block or never end).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(str(path), missing)
+    if p.is_dir():
+        raise InputFileError(str(path), "is a directory, not a recording")
+    if not p.is_file():
+        raise InputFileError(str(path), "not a regular file, not a recording")
+
+
 def read_user_text(
     path: str | Path, *, max_bytes: int | None = None, what: str = "a text file"
 ) -> str:

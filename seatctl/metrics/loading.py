@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.errors import InputFileError
+from seatctl.textfile import require_recording_path
 
 DEFAULT_SEAT_COLUMN = "acc_seat"
 FALLBACK_SEAT_COLUMN = "acc"
@@ -119,14 +120,8 @@ def load_recording(
     InputFileError
         When the file is missing, of an unsupported type, or unusable.
     """
+    require_recording_path(path)
     p = Path(path)
-    if not p.exists():
-        raise InputFileError(str(path), "no such file")
-    if p.is_dir():
-        raise InputFileError(str(path), "is a directory, not a recording")
-    if not p.is_file():
-        # A FIFO or a device: reading one would block or never end.
-        raise InputFileError(str(path), "not a regular file, not a recording")
     loader = LOADERS.get(p.suffix.lower())
     if loader is None:
         supported = ", ".join(sorted(LOADERS))

@@ -24,6 +24,7 @@ import numpy.typing as npt
 from seatctl.errors import InputFileError
 from seatctl.runtime.hdf5_open import is_checksum_error, open_for_reading
 from seatctl.runtime.recorder_ring import DATASET, TICK_FIELD
+from seatctl.textfile import require_recording_path
 
 __all__ = ["DATASET", "TICK_FIELD", "Recording", "read_recording"]
 
@@ -109,12 +110,7 @@ def read_recording(path: str | Path) -> Recording:
         unusable.
     """
     path = Path(path)
-    if not path.exists():
-        raise InputFileError(str(path), "no such recording file")
-    if path.is_dir():
-        raise InputFileError(str(path), "is a directory, not a recording")
-    if not path.is_file():
-        raise InputFileError(str(path), "not a regular file, not a recording")
+    require_recording_path(path, missing="no such recording file")
     for attempt in range(LIVE_RETRIES):
         f = open_for_reading(path)
         live = f.id.get_intent() & h5py.h5f.ACC_SWMR_READ
