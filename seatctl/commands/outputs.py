@@ -39,13 +39,9 @@ def prepare_output_dir(option: str, path: str | Path) -> Path:
         raise UsageError(f"{option} {folder}: exists and is not a directory")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".seatctl-write-test.", dir=folder)
-        os.close(fd)
-        os.unlink(probe)
     except OSError as exc:
-        raise UsageError(
-            f"{option} {folder}: cannot write there ({exc.strerror or exc}); give a writable folder"
-        ) from None
+        raise _cannot_write(option, folder, exc, "folder") from None
+    _probe_write(option, folder, folder, ".seatctl-write-test.", "folder")
     return folder
 
 
@@ -63,12 +59,22 @@ def check_output_file(option: str, path: str | Path) -> Path:
         raise UsageError(f"{option} {target}: is a directory, expected a file name")
     if not target.parent.is_dir():
         raise UsageError(f"{option} {target}: folder '{target.parent}' does not exist")
+    _probe_write(option, target, target.parent, f".{target.name}.", "path")
+    return target
+
+
+def _probe_write(option: str, shown: Path, folder: Path, prefix: str, wanted: str) -> None:
+    # Creating and removing a temporary file is the only test of writability that also
+    # holds for root, read-only mounts and ACLs; ``os.access`` is fooled by all three.
     try:
-        fd, probe = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+        fd, probe = tempfile.mkstemp(prefix=prefix, dir=folder)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise UsageError(
-            f"{option} {target}: cannot write there ({exc.strerror or exc}); give a writable path"
-        ) from None
-    return target
+        raise _cannot_write(option, shown, exc, wanted) from None
+
+
+def _cannot_write(option: str, shown: Path, exc: OSError, wanted: str) -> UsageError:
+    return UsageError(
+        f"{option} {shown}: cannot write there ({exc.strerror or exc}); give a writable {wanted}"
+    )
