@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from seatctl.commands.case_payload import case_payload
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.errors import UsageError
@@ -65,17 +66,9 @@ def run(args: argparse.Namespace) -> int:
     result = compute_bound(config)
     seat = result.metrics.to_dict()
     stats = result.statistics
-    payload: dict[str, Any] = {key: seat[key] for key in METRIC_KEYS}
+    payload = case_payload("bound", config, result.trace, result.metrics)
     payload.update(
         {
-            "controller": "bound",
-            "excitation": result.trace.excitation,
-            "mass_kg": config.plant.mass_kg,
-            "duration_s": result.trace.data.shape[0] * result.trace.period_s,
-            "window_start_s": seat["window_start_s"],
-            "window_end_s": seat["window_end_s"],
-            "dominant_hz": seat["dominant_hz"],
-            "dominant_amp": seat["dominant_amp"],
             "best_constant_current_a": result.best_constant_current_a,
             "best_constant_fw_rms": result.best_constant.fw_rms,
             "headroom_fraction": result.headroom_fraction,

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from seatctl.commands.case_payload import case_payload
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.commands.outputs import prepare_output_dir
@@ -39,17 +40,9 @@ def run(args: argparse.Namespace) -> int:
     plot_dir = prepare_output_dir("--plot", args.plot) if args.plot else None
     result = simulate(config, ideal_sensors=args.ideal_sensors)
     seat = result.metrics.to_dict()
-    payload: dict[str, Any] = {key: seat[key] for key in METRIC_KEYS}
+    payload = case_payload(config.controller.name, config, result.trace, result.metrics)
     payload.update(
         {
-            "controller": config.controller.name,
-            "excitation": result.trace.excitation,
-            "mass_kg": config.plant.mass_kg,
-            "duration_s": result.trace.data.shape[0] * result.trace.period_s,
-            "window_start_s": seat["window_start_s"],
-            "window_end_s": seat["window_end_s"],
-            "dominant_hz": seat["dominant_hz"],
-            "dominant_amp": seat["dominant_amp"],
             "ideal_sensors": bool(args.ideal_sensors),
             "watchdog_trips": result.trace.watchdog_trips,
             "base": {
