@@ -71,6 +71,7 @@ from seatctl.delay_probe import ProbeOutcome, probe_config, run_probe
 from seatctl.errors import ConfigError, SeatctlError, UsageError
 from seatctl.keys import METRIC_KEYS
 from seatctl.strict_yaml import parse_yaml
+from seatctl.trial_ending import Ending, ending_fields, left_energised
 
 #: Controllers whose delay parameter can be calibrated.
 CALIBRATABLE: tuple[str, ...] = ("abcc", "abcc-paper")
@@ -852,23 +853,11 @@ class DaemonRunner:
             ended = time.monotonic()
             outcome = TrialOutcome(
                 metrics={k: float(result.metrics[k]) for k in TRIAL_METRICS if k in result.metrics},
-                stopped_by=result.stopped_by,
-                final_current_a=result.final_current_a,
-                amplifier_enabled_at_exit=result.amplifier_enabled_at_exit,
-                started_t=started,
-                ended_t=ended,
-                watchdog_trips=dict(result.watchdog_trips),
+                **ending_fields(result, started, ended),
             )
             done[i] = outcome
             on_done(i, outcome)
-            if outcome.final_current_a != 0.0 or outcome.amplifier_enabled_at_exit:
-                # Never start another trial on hardware that did not reach its safe state.
-                self.stop.set("unsafe stop")
-                raise SeatctlError(
-                    f"trial {spec.label} tau={spec.tau_s} ended with "
-                    f"{outcome.final_current_a} A, amplifier enabled="
-                    f"{outcome.amplifier_enabled_at_exit}; sweep aborted"
-                )
+            self._refuse_unsafe(outcome, f"trial {spec.label} tau={spec.tau_s}", "sweep aborted")
         if self.stop:
             self.stopped_by = self.stop.reason
         return done
@@ -889,16 +878,20 @@ class DaemonRunner:
             stop=self.stop,
             tick_hook=self.tick_hook,
         )
-        if outcome.final_current_a != 0.0 or outcome.amplifier_enabled_at_exit:
-            self.stop.set("unsafe stop")
-            self.stopped_by = self.stop.reason
-            raise SeatctlError(
-                f"the identification trial ended with {outcome.final_current_a} A, "
-                f"amplifier enabled={outcome.amplifier_enabled_at_exit}; calibration aborted"
-            )
+        self._refuse_unsafe(outcome, "the identification trial", "calibration aborted")
         if self.stop:
             self.stopped_by = self.stop.reason
         return outcome
+
+    def _refuse_unsafe(self, ending: Ending, what: str, aborted: str) -> None:
+        if left_energised(ending):
+            # Never start another run on hardware that did not reach its safe state.
+            self.stop.set("unsafe stop")
+            self.stopped_by = self.stop.reason
+            raise SeatctlError(
+                f"{what} ended with {ending.final_current_a} A, amplifier enabled="
+                f"{ending.amplifier_enabled_at_exit}; {aborted}"
+            )
 
 
 # -- the calibration -----------------------------------------------------------------

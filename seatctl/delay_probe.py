@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from hal import AmplifierStatus, Backend, CurrentPort, Sample, SensorPort
 from seatctl.config import Config, with_overrides
 from seatctl.errors import UsageError
+from seatctl.trial_ending import ending_fields
 
 #: Shortest and longest hold of one level of the pattern [s]. The shortest is several
 #: coil time constants, so that each switch shows its lag; the spread makes the switch
@@ -332,12 +333,4 @@ def run_probe(
         handle_signals=False,
     )
     ended = time.monotonic()
-    return ProbeOutcome(
-        record=gated.record.trimmed(),
-        stopped_by=result.stopped_by,
-        final_current_a=result.final_current_a,
-        amplifier_enabled_at_exit=result.amplifier_enabled_at_exit,
-        started_t=started,
-        ended_t=ended,
-        watchdog_trips=dict(result.watchdog_trips),
-    )
+    return ProbeOutcome(record=gated.record.trimmed(), **ending_fields(result, started, ended))
