@@ -34,7 +34,7 @@ from typing import Any
 
 import can
 import pytest
-from seatctl_children import child_env, free_udp_port, running_fake_target
+from seatctl_children import child_env, free_udp_port, loopback_link_args, running_fake_target
 
 from drivers.fakes.can_board import FakeCanBoard
 from drivers.fakes.far_end import EventLog, FarEnd
@@ -99,10 +99,8 @@ def udp_commissioning(tmp_path_factory: pytest.TempPathFactory) -> _Commissionin
     """README commissioning step 2 with a measured, non-zero offset: ``seatctl
     fake-target`` and ``seatctl run`` as two processes, 1.5 A, then the safe stop."""
     tmp = tmp_path_factory.mktemp("commissioning")
-    host_port, target_port = free_udp_port(), free_udp_port()
     link = ["--config", str(RIG["udp"]), "--set", "backend.amplifier.offset_v=0.37",
-            "--set", f"backend.udp.bind=127.0.0.1:{host_port}",
-            "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
+            *loopback_link_args()]  # fmt: skip
     status = tmp / "fake.jsonl"
     with running_fake_target(link, status):
         run = subprocess.run(_seatctl("run", *link, "--backend", "udp", *CASE,

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import pytest
-from seatctl_children import free_udp_port, read_json_lines, running_fake_target
+from seatctl_children import loopback_link_args, read_json_lines, running_fake_target
 
 REPO = Path(__file__).resolve().parents[2]
 RIG = REPO / "configs" / "rig-udp.yaml"
@@ -65,13 +65,7 @@ def test_default_run_reports_the_delay_and_a_flat_score_not_a_choice(
 def test_sigterm_in_the_middle_of_the_identification_trial_leaves_0_a_at_the_far_end(
     tmp_path: Path,
 ) -> None:
-    target_port, host_port = free_udp_port(), free_udp_port()
-    link = [
-        "--set",
-        f"backend.udp.peer=127.0.0.1:{target_port}",
-        "--set",
-        f"backend.udp.bind=127.0.0.1:{host_port}",
-    ]
+    link = loopback_link_args()
     status = tmp_path / "far.jsonl"
     fake_args = ["--config", str(RIG), *link, "--set", "excitation.name=harmonic",
                  "--set", "excitation.duration_s=600"]  # fmt: skip

@@ -28,7 +28,7 @@ from seatctl_children import (
     AmplifierEvent,
     Daemon,
     child_env,
-    free_udp_port,
+    loopback_link_args,
     read_applied_log,
     read_json_lines,
     warm_kernels,
@@ -246,10 +246,8 @@ def test_stall_on_the_sim_backend_latches_zero_amps_until_rearmed(
 def test_stall_on_udp_discards_the_backlog_and_latches_zero_amps(
     tmp_path: Path, processes: list[Daemon]
 ) -> None:
-    host_port, target_port = free_udp_port(), free_udp_port()
     config = str(REPO / "configs" / "rig-udp.yaml")
-    link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
-            "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
+    link = loopback_link_args()
     status = tmp_path / "fake.jsonl"
     fake = Daemon(
         ["fake-target", "--config", config, *PASSIVE, *link, "--status-file", str(status),

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -32,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+from seatctl_children import free_udp_port
 
 from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
@@ -49,12 +49,6 @@ AFTER_TICKS = 100
 FORGED_ACC_M_S2 = 20.0
 #: Half-period of the forged square wave [packets]: 5 Hz, near the seat's resonance.
 FORGED_HALF_PERIOD = 100
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _private_key_file(tmp_path: Path) -> Path:
@@ -98,7 +92,7 @@ class Session:
 @contextmanager
 def link(tmp_path: Path, key_file: Path | None = None) -> Iterator[Session]:
     """A daemon on rig-udp.yaml talking to an in-process fake target on free ports."""
-    host_port, target_port = _free_udp_port(), _free_udp_port()
+    host_port, target_port = free_udp_port(), free_udp_port()
     overrides = [
         f"backend.udp.bind=127.0.0.1:{host_port}",
         f"backend.udp.peer=127.0.0.1:{target_port}",

@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 import yaml
-from seatctl_children import free_udp_port, read_json_lines, running_fake_target
+from seatctl_children import loopback_link_args, read_json_lines, running_fake_target
 
 from seatctl.cli import main
 from seatctl.config import default_config_path, load_config
@@ -266,13 +266,7 @@ def test_short_sweep_on_the_fake_udp_target_keeps_0_a_between_runs_and_after_ctr
 ) -> None:
     if not _fake_target_available():
         pytest.skip("`seatctl fake-target` is not available in this checkout yet")
-    target_port, host_port = free_udp_port(), free_udp_port()
-    link = [
-        "--set",
-        f"backend.udp.peer=127.0.0.1:{target_port}",
-        "--set",
-        f"backend.udp.bind=127.0.0.1:{host_port}",
-    ]
+    link = loopback_link_args()
     rig = str(Path(__file__).resolve().parents[2] / "configs" / "rig-udp.yaml")
     status = tmp_path / "fake.jsonl"
     fake_args = ["--config", rig, *link, "--set", "excitation.name=harmonic",

@@ -5,7 +5,6 @@ Imported by name (pytest puts this folder on sys.path; the tests are not a packa
 
 from __future__ import annotations
 
-import socket
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -13,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import can
+from seatctl_children import free_udp_port
 
 from drivers.can import CanBackend
 from drivers.fakes.can_board import FakeCanBoard
@@ -35,13 +35,6 @@ PYTHON = sys.executable
 HEARTBEAT_SLACK_S = 0.040
 
 TRANSPORTS = ("udp", "can", "serial")
-
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def rig_config(*overrides: str) -> Config:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from drivers_support import PYTHON, REPO, free_udp_port
-from seatctl_children import running_fake_target
+from seatctl_children import loopback_link_args, running_fake_target
 
 RIG = REPO / "configs" / "rig-udp.yaml"
 METRICS = ("fw_rms", "vdv", "rms_rd", "seat", "i_mean")
@@ -65,9 +65,7 @@ class _Attempt:
 
 def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
     tmp_path.mkdir(parents=True, exist_ok=True)
-    host_port, target_port = free_udp_port(), free_udp_port()
-    link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
-            "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
+    link = loopback_link_args()
     status = tmp_path / "fake.jsonl"
     fake_args = ["--config", str(RIG), *CASE, *link, "--duration", "300"]
     with running_fake_target(fake_args, status, start_timeout_s=60):
@@ -168,9 +166,7 @@ def test_fake_target_and_daemon_run_closed_loop_with_a_link_key(tmp_path: Path) 
     key_file = tmp_path / "link.key"
     key_file.write_bytes(os.urandom(32))
     key_file.chmod(0o600)
-    host_port, target_port = free_udp_port(), free_udp_port()
-    link = ["--set", f"backend.udp.bind=127.0.0.1:{host_port}",
-            "--set", f"backend.udp.peer=127.0.0.1:{target_port}",
+    link = [*loopback_link_args(),
             "--set", f"backend.udp.auth_key_file={key_file}",
             "--set", "runtime.input_timeout_s=0.02"]  # fmt: skip
     status = tmp_path / "fake.jsonl"

@@ -69,6 +69,18 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def loopback_link_args() -> list[str]:
+    """``--set`` arguments putting a daemon and a ``seatctl fake-target`` on two fresh UDP
+    ports of 127.0.0.1 (the same list serves both: each side binds its own end)."""
+    host_port, target_port = free_udp_port(), free_udp_port()
+    return [
+        "--set",
+        f"backend.udp.bind=127.0.0.1:{host_port}",
+        "--set",
+        f"backend.udp.peer=127.0.0.1:{target_port}",
+    ]
+
+
 class Daemon:
     """A running ``seatctl`` child with its stderr read line by line in the background.
 
