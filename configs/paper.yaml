@@ -117,6 +117,9 @@ runtime:
   freeze_gc: true
   status_interval_s: 5.0
   input_timeout_s: 0.005   # input pacing: longest wait for one sample (never past stale)
+  # Live telemetry for `seatctl scope` on a local Unix socket (real clock only); auto =
+  # $RUNTIME_DIRECTORY, /run/seatctl, $XDG_RUNTIME_DIR or /tmp/seatctl-UID; "" = off.
+  telemetry_socket: auto
 
 recorder:
   flush_interval_s: 0.5

@@ -316,6 +316,12 @@ class RuntimeConfig:
     freeze_gc: bool = fld(True)
     status_interval_s: float = fld(5.0, lo=0.1, hi=86400.0)
     input_timeout_s: float = fld(0.005, lo=1e-4, hi=1.0, doc="input pacing: sample timeout")
+    telemetry_socket: str = fld(
+        "auto",
+        doc="Unix socket serving live telemetry to local subscribers (seatctl scope); "
+        "auto = $RUNTIME_DIRECTORY, /run/seatctl, $XDG_RUNTIME_DIR or /tmp/seatctl-UID; "
+        "empty = off",
+    )
 
 
 @section

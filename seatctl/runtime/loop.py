@@ -132,10 +132,18 @@ class ControlDaemon:
     recorder
         Optional object with ``append(row)`` and ``close()`` (see
         :mod:`seatctl.runtime.recorder`).
+    telemetry
+        Optional object with ``append(row, watchdog_state)`` (see
+        :mod:`seatctl.runtime.telemetry`).
     """
 
     def __init__(
-        self, config: Config, backend: Backend, clock: Clock | None = None, recorder: Any = None
+        self,
+        config: Config,
+        backend: Backend,
+        clock: Clock | None = None,
+        recorder: Any = None,
+        telemetry: Any = None,
     ) -> None:
         self.config = config
         self.backend = backend
@@ -165,6 +173,7 @@ class ControlDaemon:
         self.metrics_buffer = MetricsBuffer()
         self.recorder = recorder
         self.recorder_stats: Any = None
+        self.telemetry = telemetry
         self.row = np.zeros(len(RECORD_CHANNELS))
         # Children (fake peers, load generators) must not speak for this service.
         self.notifier = SdNotifier(log=self.log, unset_environment=True)
@@ -355,6 +364,7 @@ class ControlDaemon:
         est, rec = self.estimate, self.controller.record
         row = self.row
         recorder = self.recorder
+        telemetry = self.telemetry
         buffer = self.metrics_buffer
         timing = self.timing
         period_s = self.config.runtime.period_s
@@ -480,7 +490,7 @@ class ControlDaemon:
             timing.record(wake_latency_s, compute_s, 0 if stalled else missed)
             if fresh:
                 buffer.append(acc_seat, acc_base, rel_disp, current)
-            if recorder is not None:
+            if recorder is not None or telemetry is not None:
                 row[0] = tick * period_s
                 row[1] = sample.seq if sample is not None else -1
                 row[2] = acc_seat
@@ -499,7 +509,10 @@ class ControlDaemon:
                 row[base + 6] = missed
                 row[base + 7] = 1.0 if fresh else 0.0
                 row[base + 8] = 1.0 if latched else 0.0
-                recorder.append(row)
+                if recorder is not None:
+                    recorder.append(row)
+                if telemetry is not None:
+                    telemetry.append(row, wd_state)
             tick += 1
             self.ticks = tick
             if ping_every and tick % ping_every == 0:
@@ -606,10 +619,12 @@ def run_daemon(
             log=get_logger("seatctl.recorder"),
             avoid_cpu=config.runtime.cpu,
         )
+    # A caller's own clock is a drill on simulated time: nobody watches it live.
+    telemetry = _open_telemetry(config) if clock is None else None
     try:
         if backend is None:
             backend = open_backend(config)
-        daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder)
+        daemon = ControlDaemon(config, backend, clock=clock, recorder=recorder, telemetry=telemetry)
         if recorder is not None:
             # The recorder process started above, in parallel with the kernels' loading;
             # its file must exist before anything is energised.
@@ -617,6 +632,8 @@ def run_daemon(
     except BaseException:
         if recorder is not None:
             recorder.close()
+        if telemetry is not None:
+            telemetry.close()
         raise
     stop = stop if stop is not None else StopFlag()
     max_ticks = None if duration_s is None else int(round(duration_s / period_s))
@@ -636,6 +653,8 @@ def run_daemon(
                 daemon.deactivate()
             finally:
                 daemon.close()
+                if telemetry is not None:
+                    telemetry.close()
     data = daemon.metrics_buffer.array()
     metrics: dict[str, Any] = {}
     skip_s = evaluation_skip_s(config)
@@ -671,3 +690,25 @@ def run_daemon(
             daemon.recorder_stats.dropped_blocks if daemon.recorder_stats else 0
         ),
     )
+
+
+def _open_telemetry(config: Config) -> Any:
+    # Live telemetry only on the real clock: a virtual run has no live viewer.
+    from seatctl.runtime.telemetry import Telemetry, resolve_socket_path
+
+    path = resolve_socket_path(config.runtime.telemetry_socket)
+    if path is None or config.runtime.clock != "real":
+        return None
+    rt, wd = config.runtime, config.watchdog
+    header = {
+        "seatctl_version": __version__,
+        "period_s": rt.period_s,
+        "backend": config.backend.name,
+        "controller": config.controller.name,
+        "excitation": config.excitation.name,
+        "i_max_a": min(wd.i_max_a, 2.0),
+        "rel_disp_limit_m": wd.rel_disp_limit_m,
+        "mass_kg": config.plant.mass_kg,
+        "skip_s": evaluation_skip_s(config),
+    }
+    return Telemetry(path, RECORD_CHANNELS, header)

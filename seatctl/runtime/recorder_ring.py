@@ -1,4 +1,8 @@
-"""The block ring the loop and the recorder process share: one memfd, no locks.
+"""The block ring the loop shares with another process: one memfd, no locks.
+
+Two users: the recorder (many blocks, handed off one by one) and the telemetry (one
+block used as a circular buffer of rows, ``PUBLISHED`` counting rows; see
+:mod:`seatctl.runtime.telemetry`).
 
 Layout of the shared memory (all little-endian, the loop's and the writer's views of
 the same pages):
@@ -92,10 +96,12 @@ class Ring:
     blocks: list[npt.NDArray[np.void]]
 
     @classmethod
-    def create(cls, buffers: int, block_ticks: int, dtype: np.dtype[np.void]) -> Ring:
+    def create(
+        cls, buffers: int, block_ticks: int, dtype: np.dtype[np.void], name: str = "recorder"
+    ) -> Ring:
         """A new zeroed ring in a memfd (every page touched now, not on a tick)."""
         size = ring_bytes(buffers, block_ticks, dtype)
-        fd = os.memfd_create("seatctl-recorder", os.MFD_CLOEXEC)
+        fd = os.memfd_create(f"seatctl-{name}", os.MFD_CLOEXEC)
         try:
             os.ftruncate(fd, size)
             ring = cls._map(fd, buffers, block_ticks, dtype)
@@ -107,16 +113,37 @@ class Ring:
         return ring
 
     @classmethod
-    def attach(cls, fd: int, buffers: int, block_ticks: int, dtype: np.dtype[np.void]) -> Ring:
-        """Map a ring another process created, from its inherited memfd."""
-        return cls._map(fd, buffers, block_ticks, dtype)
+    def attach(
+        cls,
+        fd: int,
+        buffers: int,
+        block_ticks: int,
+        dtype: np.dtype[np.void],
+        *,
+        readonly: bool = False,
+    ) -> Ring:
+        """Map a ring another process created, from its inherited memfd.
+
+        ``readonly`` maps the pages without write access (a telemetry subscriber: its
+        views raise on any write, so it cannot disturb the daemon's ring).
+        """
+        return cls._map(fd, buffers, block_ticks, dtype, readonly=readonly)
 
     @classmethod
-    def _map(cls, fd: int, buffers: int, block_ticks: int, dtype: np.dtype[np.void]) -> Ring:
+    def _map(
+        cls,
+        fd: int,
+        buffers: int,
+        block_ticks: int,
+        dtype: np.dtype[np.void],
+        *,
+        readonly: bool = False,
+    ) -> Ring:
         size = ring_bytes(buffers, block_ticks, dtype)
         if os.fstat(fd).st_size < size:
-            raise ValueError("shared recorder ring is smaller than its layout")
-        memory = mmap.mmap(fd, size)
+            raise ValueError("shared ring is smaller than its layout")
+        access = mmap.ACCESS_READ if readonly else mmap.ACCESS_DEFAULT
+        memory = mmap.mmap(fd, size, access=access)
         slots, text, start = _offsets(buffers)
         header = np.frombuffer(memory, dtype="<i8", count=HEADER_WORDS, offset=0)
         slot_rows = np.frombuffer(memory, dtype="<i8", count=buffers, offset=slots)
