@@ -34,6 +34,7 @@ COMMANDS: tuple[str, ...] = (
     "fake_target",
     "campaign",
     "tune",
+    "scope",
 )
 
 EXIT_OK = 0
