@@ -30,8 +30,9 @@ from aiohttp import WSMsgType, web
 from seatctl.scope.figures import WINDOW_S, LiveFigures
 from seatctl.scope.telemetry_client import Subscription, subscribe
 
-#: Interval of the poller and of the frames to the browser [s] (20 frames/s).
-FRAME_S = 0.05
+#: Interval of the poller and of the frames to the browser [s]: 25 frames/s, so that
+#: the page stays above 20 frames/s when the machine is busy.
+FRAME_S = 0.04
 #: Samples per second sent to the browser.
 DISPLAY_RATE_HZ = 200.0
 #: Frames a client may have waiting before new ones are dropped for it.
