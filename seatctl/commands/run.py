@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import subprocess
 import sys
 from typing import TYPE_CHECKING, Any
 
@@ -66,6 +68,34 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     return out
 
 
+def start_status_line(config: Any) -> subprocess.Popen[bytes] | None:
+    """On a terminal, the live status line's process (:mod:`seatctl.scope.status_line`)."""
+    from seatctl.runtime.log import wants_json
+    from seatctl.runtime.telemetry import resolve_socket_path
+
+    path = resolve_socket_path(config.runtime.telemetry_socket)
+    if path is None or config.runtime.clock != "real" or wants_json(sys.stderr):
+        return None
+    return subprocess.Popen(
+        [sys.executable, "-m", "seatctl.scope.status_line", str(path)],
+        stdin=subprocess.PIPE,
+    )
+
+
+def stop_status_line(proc: subprocess.Popen[bytes] | None) -> None:
+    """Let the status line draw its last line and end."""
+    if proc is None:
+        return
+    if proc.stdin is not None:
+        with contextlib.suppress(OSError):
+            proc.stdin.close()
+    try:
+        proc.wait(timeout=5.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl run``."""
     from hal import available_backends
@@ -86,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
         from seatctl.runtime.recorder import check_record_target
 
         check_record_target(args.record)  # exit 2 before anything is opened or energised
-    configure_logging(args.log_level)
+    status = start_status_line(config)
+    configure_logging(args.log_level, status_line=status is not None)
     duration = args.duration
     if duration is None and config.runtime.clock == "virtual":
         duration = config.excitation.duration_s  # a virtual run must end by itself
@@ -95,9 +126,13 @@ def run(args: argparse.Namespace) -> int:
     # the safe stop: a second Ctrl-C (or an ssh hang-up) during the stop is recorded,
     # and cannot cut the 0 A write, the recording's close or the summary short.
     with stop_on_signals(stop, final=True):
-        result = run_daemon(
-            config, duration_s=duration, record=args.record, stop=stop, handle_signals=False
-        )
+        try:
+            result = run_daemon(
+                config, duration_s=duration, record=args.record, stop=stop, handle_signals=False
+            )
+        finally:
+            # Its last line goes before the summary.
+            stop_status_line(status)
         _print_result(args, config, result)
         sys.stdout.flush()
     # The seat was stopped safely either way; a failed recording is still a failed run.

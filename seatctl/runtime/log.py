@@ -57,6 +57,7 @@ def configure_logging(
     level: str | int = "info",
     force_json: bool | None = None,
     stream: IO[str] | None = None,
+    status_line: bool = False,
 ) -> None:
     """Configure structlog for the whole process.
 
@@ -68,6 +69,9 @@ def configure_logging(
         True/False forces JSON or console output; None decides with :func:`wants_json`.
     stream
         Where to write (default ``sys.stderr``, resolved now).
+    status_line
+        A live status line shares the console (``seatctl run`` on a TTY): the periodic
+        ``loop`` event is left to it, and each console line first clears that line.
     """
     if isinstance(level, str):
         try:
@@ -90,7 +94,11 @@ def configure_logging(
             structlog.processors.JSONRenderer(default=_json_default),
         ]
     else:
+        if status_line:
+            processors.insert(0, _drop_loop_event)
         processors.append(structlog.dev.ConsoleRenderer(colors=_colour(out)))
+        if status_line:
+            processors.append(_clear_status_line)
     structlog.configure(
         processors=processors,
         wrapper_class=structlog.make_filtering_bound_logger(level_number),
@@ -99,6 +107,17 @@ def configure_logging(
         # loggers fetched earlier; nothing logs per tick, so the lookup cost is irrelevant.
         cache_logger_on_first_use=False,
     )
+
+
+def _drop_loop_event(_logger: Any, _name: str, event: dict[str, Any]) -> dict[str, Any]:
+    # The status line shows these figures twice a second; the 5 s line would tear it.
+    if event.get("event") == "loop":
+        raise structlog.DropEvent
+    return event
+
+
+def _clear_status_line(_logger: Any, _name: str, line: str) -> str:
+    return "\r\x1b[K" + line
 
 
 def _colour(stream: IO[str]) -> bool:
