@@ -528,6 +528,8 @@ class ControlDaemon:
     def _report_window(self) -> None:
         window = self.timing.snapshot_and_reset_window()
         trips = trip_counts(self.wd_state)
+        if self.telemetry is not None:
+            self.telemetry.publish_counters(self.backend.counters())
         self.log.info("loop", total_ticks=self.ticks, trips=sum(trips.values()), **window)
         wake = window.get("wake_p99_s", math.nan)
         compute = window.get("compute_p99_s", math.nan)

@@ -13,7 +13,9 @@ Ring layout: :class:`seatctl.runtime.recorder_ring.Ring` with one block of
 ``capacity`` rows; ``PUBLISHED`` is the number of rows written so far, and row ``n``
 lives at index ``n % capacity``. A reader copies rows, then re-reads ``PUBLISHED``; rows
 older than ``PUBLISHED - capacity`` at that moment may have been overwritten while it
-copied and are discarded. ``FAILED`` is set to 1 when the daemon stops normally.
+copied and are discarded. ``FAILED`` is set to 1 when the daemon stops normally. The
+ring's text area carries the backend's link counters as JSON, rewritten at each status
+report (not per tick) under a sequence word that is odd while it is being written.
 """
 
 from __future__ import annotations
@@ -30,10 +32,19 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from seatctl.runtime.recorder_ring import FAILED, PUBLISHED, TICK_FIELD, Ring
+from seatctl.runtime.recorder_ring import (
+    ERROR_BYTES,
+    ERROR_TEXT_BYTES,
+    FAILED,
+    PUBLISHED,
+    TICK_FIELD,
+    Ring,
+)
 from seatctl.runtime.watchdog import REASON_NAMES, STATE_SIZE
 
 __all__ = [
+    "COUNTERS_BYTES",
+    "COUNTERS_SEQ",
     "STOPPED",
     "WATCHDOG_COLUMNS",
     "Telemetry",
@@ -44,6 +55,9 @@ __all__ = [
 
 #: Header word set to 1 when the daemon stopped normally (kill -9 leaves it at 0).
 STOPPED = FAILED
+#: Header words of the counters' text: its length, and its sequence (odd while written).
+COUNTERS_BYTES = ERROR_BYTES
+COUNTERS_SEQ = 6
 #: Names of the watchdog state vector's entries (``seatctl.runtime.watchdog`` layout).
 WATCHDOG_COLUMNS: tuple[str, ...] = (
     "wd_stale",
@@ -170,6 +184,18 @@ class Telemetry:
         # The counter last: a reader trusts only rows below it.
         self._header[PUBLISHED] = n
         self.rows = n
+
+    def publish_counters(self, counters: Mapping[str, int]) -> None:
+        """Store the link counters for subscribers (at a status report, not per tick)."""
+        header = self._header
+        if not header.size:
+            return
+        data = json.dumps(dict(counters), separators=(",", ":")).encode()[:ERROR_TEXT_BYTES]
+        seq = int(header[COUNTERS_SEQ])
+        header[COUNTERS_SEQ] = seq + 1
+        self._ring.error_text[: len(data)] = np.frombuffer(data, dtype=np.uint8)
+        header[COUNTERS_BYTES] = len(data)
+        header[COUNTERS_SEQ] = seq + 2
 
     def close(self) -> None:
         """Mark the run stopped, end the server process (it removes the socket)."""

@@ -130,6 +130,7 @@ class LiveSource:
             self._slow_at = now + SLOW_FIGURES_S
             self._slow = {"health": figures.health(), "spectrum": figures.spectrum()}
             self._slow["health"]["lost_rows"] = sub.lost_rows
+            self._slow["health"]["link"] = sub.counters()
             self._slow["health"]["frames_dropped"] = self.frames_dropped
         frame = {
             "type": "data",

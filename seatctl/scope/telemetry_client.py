@@ -18,7 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from seatctl.runtime.recorder_ring import PUBLISHED, Ring
-from seatctl.runtime.telemetry import STOPPED
+from seatctl.runtime.telemetry import COUNTERS_BYTES, COUNTERS_SEQ, STOPPED
 
 
 @dataclass(eq=False)
@@ -50,6 +50,23 @@ class Subscription:
     def stopped(self) -> bool:
         """The daemon stopped normally."""
         return bool(self.ring.header[STOPPED])
+
+    def counters(self) -> dict[str, int]:
+        """The daemon's link counters at its last status report (empty before one)."""
+        header = self.ring.header
+        for _ in range(3):
+            seq = int(header[COUNTERS_SEQ])
+            if seq % 2:
+                continue  # being written just now
+            n = int(header[COUNTERS_BYTES])
+            data = bytes(self.ring.error_text[:n])
+            if int(header[COUNTERS_SEQ]) == seq:
+                try:
+                    value = json.loads(data) if n else {}
+                except ValueError:
+                    return {}
+                return {str(k): int(v) for k, v in value.items()}
+        return {}
 
     def is_alive(self) -> bool:
         """False once the daemon's server closed the connection (daemon gone)."""

@@ -119,3 +119,18 @@ def test_socket_setting_resolves_auto_and_empty(monkeypatch: pytest.MonkeyPatch)
     assert resolve_socket_path("auto") == Path("/run/somewhere/telemetry.sock")
     assert resolve_socket_path("") is None
     assert resolve_socket_path("/x/y.sock") == Path("/x/y.sock")
+
+
+def test_link_counters_reach_the_subscriber(tmp_path: Path) -> None:
+    path = tmp_path / "t.sock"
+    telemetry = Telemetry(path, RECORD_CHANNELS, {"period_s": 0.001}, capacity=16)
+    try:
+        sub = _subscribe(path)
+        assert sub.counters() == {}
+        telemetry.publish_counters({"rx_ok": 5, "rejected_auth": 2})
+        assert sub.counters() == {"rx_ok": 5, "rejected_auth": 2}
+        telemetry.publish_counters({"rx_ok": 6})
+        assert sub.counters() == {"rx_ok": 6}  # a shorter text replaces a longer one
+        sub.close()
+    finally:
+        telemetry.close()

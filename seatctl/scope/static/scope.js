@@ -123,7 +123,9 @@ function showFigures(frame) {
     document.getElementById("health").textContent =
       `ticks ${h.ticks}, wake-up p99 ${p99}, overruns ${h.overruns}, missed slots ` +
       `${h.missed_slots}, stale ticks ${h.stale_ticks}, rows lost ${h.lost_rows ?? 0}, ` +
-      `frames dropped ${h.frames_dropped ?? 0}`;
+      `frames dropped ${h.frames_dropped ?? 0}` +
+      (h.link && Object.keys(h.link).length
+        ? "; link: " + Object.entries(h.link).map(([k, v]) => `${k} ${v}`).join(", ") : "");
     const centers = h.edges_s.slice(1).map((e, i) => Math.sqrt(Math.max(e, 1e-7) * Math.max(h.edges_s[i], 1e-7)));
     hist.setData([centers, h.wake.map((n) => n || null), h.compute.map((n) => n || null)]);
   }
