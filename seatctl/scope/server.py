@@ -14,6 +14,7 @@ client that does not keep up loses frames, never delays the others or the poller
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import contextlib
 import hmac
 import json
@@ -28,6 +29,7 @@ import numpy.typing as npt
 from aiohttp import WSMsgType, web
 
 from seatctl.scope.figures import WINDOW_S, LiveFigures
+from seatctl.scope.passive_model import on_grid, passive_transmissibility
 from seatctl.scope.telemetry_client import Subscription, subscribe
 
 #: Interval of the poller and of the frames to the browser [s]: 25 frames/s, so that
@@ -72,6 +74,9 @@ class LiveSource:
         self.frames_dropped = 0
         self._slow_at = 0.0
         self._slow: dict[str, Any] = {}
+        # The passive model's curve is a short simulation: off the event loop, once.
+        self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+        self._passive: concurrent.futures.Future[Any] | None = None
 
     def _meta(self) -> dict[str, Any]:
         header = self.sub.header if self.sub is not None else {}
@@ -101,6 +106,9 @@ class LiveSource:
             return
         self.sub = sub
         self.figures = LiveFigures(sub.header)
+        self._passive = self._pool.submit(
+            passive_transmissibility, float(sub.header.get("mass_kg", 60.0))
+        )
         self.status = "running"
         self._slow_at = 0.0
         self._broadcast(json.dumps({"type": "reset", **self._meta()}))
@@ -129,6 +137,7 @@ class LiveSource:
         if now >= self._slow_at:
             self._slow_at = now + SLOW_FIGURES_S
             self._slow = {"health": figures.health(), "spectrum": figures.spectrum()}
+            _add_passive(self._slow["spectrum"], self._passive)
             self._slow["health"]["lost_rows"] = sub.lost_rows
             self._slow["health"]["link"] = sub.counters()
             self._slow["health"]["frames_dropped"] = self.frames_dropped
@@ -182,6 +191,7 @@ class RecordingSource:
             "i_max_a": float(attrs.get("watchdog.i_max_a", 2.0)),
             "rel_disp_limit_m": float(attrs.get("watchdog.rel_disp_limit_m", 0.075)),
             "controller": str(attrs.get("controller", "")),
+            "mass_kg": float(attrs.get("plant.mass_kg", 60.0)),
         }
         self.duration_s = float(data["t"][-1]) if len(data) else 0.0
 
@@ -211,8 +221,23 @@ class RecordingSource:
             "trips": [[t.t_s, t.reason] for t in figures.trips[-200:]],
             "trip_count": len(figures.trips),
             "health": figures.health(),
-            "spectrum": figures.spectrum(),
+            "spectrum": _with_passive(figures.spectrum(), self.header),
         }
+
+
+def _add_passive(
+    spectrum: dict[str, Any] | None, model: concurrent.futures.Future[Any] | None
+) -> None:
+    if spectrum is None or model is None or not model.done() or model.exception():
+        return
+    spectrum["passive"] = on_grid(model.result(), spectrum["f_hz"])
+
+
+def _with_passive(spectrum: dict[str, Any] | None, header: dict[str, Any]) -> Any:
+    if spectrum is not None:
+        model = passive_transmissibility(float(header.get("mass_kg", 60.0)))
+        spectrum["passive"] = on_grid(model, spectrum["f_hz"])
+    return spectrum
 
 
 def _recording_figures(header: dict[str, Any], rows: npt.NDArray[np.void]) -> LiveFigures:

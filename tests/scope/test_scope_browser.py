@@ -127,7 +127,7 @@ def test_stopped_sensor_stream_shows_as_a_trip_within_200_ms(tmp_path: Path) -> 
 
 def test_recording_opens_with_a_time_slider(tmp_path: Path) -> None:
     record = tmp_path / "run.h5"
-    args = ["run", "--backend", "sim", "--clock", "virtual", "--duration", "8"]
+    args = ["run", "--backend", "sim", "--clock", "virtual", "--duration", "12"]
     args += ["--record", str(record), "--json"]
     made = subprocess.run([*seatctl_cmd(), *args], capture_output=True, text=True, timeout=300)
     assert made.returncode == 0, made.stderr
@@ -136,10 +136,15 @@ def test_recording_opens_with_a_time_slider(tmp_path: Path) -> None:
     try:
         with browser() as driver:
             driver.get(scope.url)
-            wait_for(lambda: metric(driver, "t") is not None, 30, "the recording's figures")
+            wait_for(lambda: metric(driver, "t") is not None, 60, "the recording's figures")
             assert metric(driver, "fw_rms") == pytest.approx(summary["fw_rms"], rel=0.01)
             slider = driver.find_element("css selector", "#slider")
-            assert float(slider.get_attribute("max")) == pytest.approx(8.0, abs=0.01)
+            assert float(slider.get_attribute("max")) == pytest.approx(12.0, abs=0.01)
+            live, passive = driver.execute_script(
+                "return [scopeSpectrum.data[1], scopeSpectrum.data[2]]"
+            )
+            assert sum(v is not None for v in live) > 10
+            assert sum(v is not None for v in passive) > 10  # the model's curve beside it
             driver.execute_script(
                 "const s = document.querySelector('#slider'); s.value = 4;"
                 "s.dispatchEvent(new Event('input'));"

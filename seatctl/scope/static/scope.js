@@ -52,8 +52,10 @@ window.scopeCharts = charts;
 const spectrum = new uPlot({
   width: 350, height: 170, scales: { x: { time: false, distr: 3 }, y: { distr: 3 } },
   axes: [{ label: "f [Hz]" }, { label: "|T|" }],
-  series: [{ label: "f" }, { label: "live", stroke: "#c33" }],
-}, [[], []], document.getElementById("spectrum"));
+  series: [{ label: "f" }, { label: "live", stroke: "#c33" },
+    { label: "passive model", stroke: "#555", dash: [4, 3] }],
+}, [[], [], []], document.getElementById("spectrum"));
+window.scopeSpectrum = spectrum;
 
 const hist = new uPlot({
   width: 350, height: 150, scales: { x: { time: false, distr: 3 }, y: { distr: 3 } },
@@ -129,7 +131,10 @@ function showFigures(frame) {
     const centers = h.edges_s.slice(1).map((e, i) => Math.sqrt(Math.max(e, 1e-7) * Math.max(h.edges_s[i], 1e-7)));
     hist.setData([centers, h.wake.map((n) => n || null), h.compute.map((n) => n || null)]);
   }
-  if (frame.spectrum) spectrum.setData([frame.spectrum.f_hz, frame.spectrum.mag]);
+  if (frame.spectrum) {
+    const s = frame.spectrum;
+    spectrum.setData([s.f_hz, s.mag, s.passive ?? s.f_hz.map(() => null)]);
+  }
 }
 
 function setStatus(text) { document.getElementById("status").textContent = text; }
