@@ -60,7 +60,7 @@ COUNTERS_BYTES = ERROR_BYTES
 COUNTERS_SEQ = 6
 #: Names of the watchdog state vector's entries (``seatctl.runtime.watchdog`` layout).
 WATCHDOG_COLUMNS: tuple[str, ...] = (
-    "wd_stale",
+    "wd_sample_age",
     "wd_clean",
     "wd_overruns",
     "wd_latched",

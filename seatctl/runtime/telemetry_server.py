@@ -32,6 +32,14 @@ MAX_SUBSCRIBERS = 64
 def _claim(path: Path) -> socket.socket | None:
     """Bind the listening socket, unless a live daemon already serves ``path``."""
     path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    folder = path.parent.stat()
+    if folder.st_uid != os.getuid() or folder.st_mode & 0o002:
+        # Someone else's folder (a pre-made /tmp/seatctl-UID) could swap the socket.
+        print(
+            f"seatctl telemetry: {path.parent} is not this user's own folder; not serving",
+            file=sys.stderr,
+        )
+        return None
     if path.exists() or path.is_symlink():
         if not stat.S_ISSOCK(path.lstat().st_mode):
             print(f"seatctl telemetry: {path} exists and is not a socket", file=sys.stderr)

@@ -201,6 +201,7 @@ class LiveFigures:
             "compute": np.asarray(comp).tolist(),
             "wake_p99_s": p99 if math.isfinite(p99) else None,
             "overruns": self.overruns,
+            "stalls": sum(1 for trip in self.trips if trip.reason == "stall"),
             "missed_slots": self.missed_slots,
             "stale_ticks": self.stale_ticks,
             "ticks": self.ticks,

@@ -28,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from aiohttp import WSMsgType, web
 
+from seatctl.runtime.watchdog import REASON_NAMES
 from seatctl.scope.figures import WINDOW_S, LiveFigures
 from seatctl.scope.passive_model import on_grid, passive_transmissibility
 from seatctl.scope.telemetry_client import Subscription, subscribe
@@ -187,7 +188,7 @@ class RecordingSource:
         self.header = {
             "period_s": self.period_s,
             "skip_s": float(attrs.get("metrics.skip_s", 2.0)),
-            "reason_names": ["none", "nonfinite", "stale", "out_of_range", "overrun", "amplifier"],
+            "reason_names": list(REASON_NAMES),
             "i_max_a": float(attrs.get("watchdog.i_max_a", 2.0)),
             "rel_disp_limit_m": float(attrs.get("watchdog.rel_disp_limit_m", 0.075)),
             "controller": str(attrs.get("controller", "")),

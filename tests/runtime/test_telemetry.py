@@ -134,3 +134,17 @@ def test_link_counters_reach_the_subscriber(tmp_path: Path) -> None:
         sub.close()
     finally:
         telemetry.close()
+
+
+def test_a_world_writable_folder_is_not_served_from(tmp_path: Path) -> None:
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    folder.chmod(0o777)  # like /tmp: anyone could replace the socket there
+    path = folder / "t.sock"
+    telemetry = Telemetry(path, RECORD_CHANNELS, {"period_s": 0.001}, capacity=16)
+    try:
+        time.sleep(1.0)
+        assert not path.exists()
+        assert subscribe(path) is None
+    finally:
+        telemetry.close()

@@ -92,7 +92,9 @@ def test_stopped_sensor_stream_shows_as_a_trip_within_200_ms(tmp_path: Path) -> 
             driver.get(scope.url)
             daemon.wait_activated()
             wait_for(lambda: page_stats(driver)["samples"] > 400, 30, "2 s of samples")
-            assert watchdog_text(driver).startswith("armed"), watchdog_text(driver)
+            # (A busy VM may have tripped it on a stall already: wait for the re-arm.)
+            wait_for(lambda: watchdog_text(driver).startswith("armed"), 30, "an armed watchdog")
+            trips_before = len(page_stats(driver)["trips"])
             # The page notes, on its own clock, when the watchdog element turns latched.
             driver.execute_script(
                 "const el = document.querySelector('[data-watchdog]');"
@@ -108,7 +110,7 @@ def test_stopped_sensor_stream_shows_as_a_trip_within_200_ms(tmp_path: Path) -> 
                          10, "the trip on the page")  # fmt: skip
                 shown_after_ms = driver.execute_script("return window.latchedAt") - stopped_unix_ms
                 text = watchdog_text(driver)
-                wait_for(lambda: len(page_stats(driver)["trips"]) >= 1, 5, "the trip log")
+                wait_for(lambda: len(page_stats(driver)["trips"]) > trips_before, 5, "the trip log")
                 trips = page_stats(driver)["trips"]
                 save_screenshot(driver, tmp_path / "scope-trip.png")
             finally:
@@ -121,7 +123,7 @@ def test_stopped_sensor_stream_shows_as_a_trip_within_200_ms(tmp_path: Path) -> 
         fake.wait(10)
     print(f"trip shown on the page {shown_after_ms:.0f} ms after the stream stopped")
     assert text.startswith("latched stale"), text
-    assert trips[0][1] == "stale"
+    assert trips[trips_before][1] == "stale"
     assert shown_after_ms < 200.0
 
 

@@ -123,7 +123,7 @@ function showFigures(frame) {
     const h = frame.health;
     const p99 = h.wake_p99_s === null ? "–" : (h.wake_p99_s * 1e6).toFixed(0) + " µs";
     document.getElementById("health").textContent =
-      `ticks ${h.ticks}, wake-up p99 ${p99}, overruns ${h.overruns}, missed slots ` +
+      `ticks ${h.ticks}, wake-up p99 ${p99}, overruns ${h.overruns}, stalls ${h.stalls}, missed slots ` +
       `${h.missed_slots}, stale ticks ${h.stale_ticks}, rows lost ${h.lost_rows ?? 0}, ` +
       `frames dropped ${h.frames_dropped ?? 0}` +
       (h.link && Object.keys(h.link).length
