@@ -19,7 +19,8 @@ TOLERANCE = 0.05
 
 # The link is under test, not the VM's scheduler: both processes ask for SCHED_FIFO (a
 # refused privilege is logged and ignored), and the host waits up to 20 ms for each
-# packet, so a descheduled target costs a late tick rather than a stale-sensor trip.
+# packet and takes a sample as stale only at 20 ms (a read never waits past that age), so
+# a descheduled target costs a late tick rather than a stale-sensor trip.
 CASE = ["--set", "controller.name=abcc", "--set", "excitation.name=em3",
         "--set", "excitation.duration_s=30", "--set", "runtime.rt_priority=20"]  # fmt: skip
 
@@ -71,7 +72,8 @@ def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
     with running_fake_target(fake_args, status, start_timeout_s=60):
         run = subprocess.run(
             _seatctl("run", "--config", str(RIG), "--backend", "udp", *CASE, *link,
-                     "--set", "runtime.input_timeout_s=0.02", "--duration", "30", "--json"),
+                     "--set", "runtime.input_timeout_s=0.02", "--set", "watchdog.stale_age_s=0.02",
+                     "--duration", "30", "--json"),
             cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
         assert run.returncode == 0, run.stderr[-3000:]
     sim = subprocess.run(
