@@ -386,6 +386,9 @@ class ControlDaemon:
         last_seq = -1
         last_compute_s = 0.0
         end_ns = self._last_write_ns
+        # When the last command was decided: a stop inside the write (or anywhere after the
+        # last check) shows as lateness of the next tick, measured from here.
+        decided_ns = end_ns
         fresh_ns = self._last_sample_ns
         while max_ticks is None or tick < max_ticks:
             if stop:
@@ -400,7 +403,7 @@ class ControlDaemon:
             start_ns = now_ns()
             # How far behind its own plan the loop runs: a process stopped (kill -STOP, a
             # suspended VM, a debugger) comes back here with samples of a seat long gone.
-            behind_ns = start_ns - end_ns - planned_ns
+            behind_ns = start_ns - decided_ns - planned_ns
             stalled = behind_ns > stall_ns
             t_read = perf()
             if stalled:
@@ -478,6 +481,7 @@ class ControlDaemon:
                 missed = missed + skipped if clock_paced else behind_ns // period_ns
                 last_seq = -1  # the far end's numbers went on without us
                 fresh_ns = now_ns()  # the stall trip already covers the data it skipped
+            decided_ns = now_ns()
             latched = is_latched(wd_state)
             # After the tick: the command that carries a fresh trip already says so.
             backend.report_host_state(latched, total_trips(wd_state))
