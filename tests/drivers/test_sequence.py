@@ -103,7 +103,9 @@ def test_a_jump_is_believed_after_a_run_of_consecutive_frames() -> None:
     start=st.integers(0, U32 - 1),
     length=st.integers(2, 60),
     forged_at=st.integers(1, 59),
-    jump=st.integers(MAX_JUMP + 1, 2**31 - 1),
+    # Every frame of the longest burst (5 runs) still ahead: half the u32 circle away is
+    # as much behind as ahead, and such a frame is refused as not advancing instead.
+    jump=st.integers(MAX_JUMP + 1, 2**31 - 1 - 5 * RESYNC_RUN),
     bursts=st.integers(1, 5),
 )
 def test_a_burst_of_forged_consecutive_frames_far_ahead_changes_nothing(

@@ -225,7 +225,8 @@ def test_kill_9_leaves_a_readable_file_missing_at_most_the_last_second(tmp_path:
     assert elapsed >= 2.5
     # The killed file still opens with h5py (in SWMR read mode).
     with h5py.File(path, "r", swmr=True) as f:
-        assert f["data"].shape == (rows,)
+        # The recorder process may still be writing what was handed off before the kill.
+        assert f["data"].shape[0] >= rows
 
 
 def test_virtual_pacing_waits_for_the_writer_instead_of_dropping(tmp_path: Path) -> None:
