@@ -189,6 +189,9 @@ def _jittered_run(kind: str, run_s: float, silent_for_s: float) -> dict[str, Any
         "sent": sent,
         "gaps": _gaps(sent),
         "applied": applied,
+        # Every change, also those before the loop started: a host armed before then and
+        # steady since has no change inside the run.
+        "applied_all": list(fake.far.log.of("applied")),
     }
 
 
@@ -237,7 +240,7 @@ def test_jittered_frames_are_fresh_samples_and_a_silent_stream_trips_at_its_age(
 
     # The stream stops: 0 A when the newest sample is stale_age_s old, not earlier.
     last_sent = run["sent"][-1]
-    armed = [e for e in run["applied"] if e["t"] <= last_sent]
+    armed = [e for e in run["applied_all"] if e["t"] <= last_sent]
     assert armed and armed[-1]["current_a"] == 1.0, "not armed when the stream stopped"
     zero = next(e for e in run["applied"] if e["t"] > last_sent and e["current_a"] == 0.0)
     delay_s = zero["t"] - last_sent
