@@ -48,7 +48,6 @@ import re
 import select
 import stat
 import subprocess
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -62,6 +61,7 @@ import numpy.typing as npt
 from seatctl import __version__
 from seatctl.config import Config, flatten, to_dict
 from seatctl.errors import InputFileError
+from seatctl.runtime.child_process import start_helper
 from seatctl.runtime.recorder_ring import (
     CONSUMED,
     PUBLISHED,
@@ -662,21 +662,4 @@ class Recorder:
 
 
 def _start_writer(fd: int) -> subprocess.Popen[bytes]:
-    import seatctl
-
-    env = dict(os.environ)
-    # The child must import this very seatctl, however the daemon found it.
-    package_root = str(Path(seatctl.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
-    for name in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID"):
-        env.pop(name, None)  # systemd hears the daemon only
-    return subprocess.Popen(
-        [sys.executable, "-m", "seatctl.runtime.recorder_writer", str(fd)],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        pass_fds=(fd,),
-        env=env,
-        # Its own session: a Ctrl-C or hang-up of the daemon's terminal must not end
-        # it before the daemon has closed the recording.
-        start_new_session=True,
-    )
+    return start_helper("seatctl.runtime.recorder_writer", fd, read_stdout=True)

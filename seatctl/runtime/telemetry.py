@@ -24,7 +24,6 @@ import contextlib
 import json
 import os
 import subprocess
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from seatctl.runtime.child_process import start_helper
 from seatctl.runtime.recorder_ring import (
     ERROR_BYTES,
     ERROR_TEXT_BYTES,
@@ -224,19 +224,4 @@ def _fields(dtype: np.dtype[np.void]) -> list[tuple[str, tuple[str, int]]]:
 
 
 def _start_server(fd: int) -> subprocess.Popen[bytes]:
-    import seatctl
-
-    env = dict(os.environ)
-    package_root = str(Path(seatctl.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
-    for name in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID"):
-        env.pop(name, None)  # systemd hears the daemon only
-    return subprocess.Popen(
-        [sys.executable, "-m", "seatctl.runtime.telemetry_server", str(fd)],
-        stdin=subprocess.PIPE,
-        pass_fds=(fd,),
-        env=env,
-        # Its own session: a Ctrl-C at the daemon's terminal is the daemon's to handle;
-        # the server ends when the daemon closes its pipe or dies.
-        start_new_session=True,
-    )
+    return start_helper("seatctl.runtime.telemetry_server", fd, read_stdout=False)
