@@ -68,19 +68,8 @@ def _play(
         plant_step(plant, history, k, command[k], zdd[k], zdd[k + 1], pp)
 
 
-_PLAYED = (
-    "acc_seat",
-    "acc_base",
-    "rel_disp",
-    "rel_vel",
-    "z",
-    "zd",
-    "acc_seat_meas",
-    "acc_base_meas",
-    "rel_disp_meas",
-    "i_cmd",
-    "i_actual",
-)
+# The plant and sensor channels of a trace; a plan has no controller or estimator ones.
+_PLAYED = CHANNELS[: CHANNELS.index("i_actual") + 1]
 
 
 def play_plan(
