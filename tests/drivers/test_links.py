@@ -123,8 +123,16 @@ def _heartbeat_drop(events: list[dict[str, Any]], t_kill: float, name: str) -> f
     assert last_cmd <= t_kill + 0.1  # the last command is the dead host's (one may be in flight)
     drops = [e for e in applied if e["t"] >= hb["t"] - 1e-9]
     assert drops and drops[0]["current_a"] == 0.0 and drops[0]["cause"] == "heartbeat"
-    # Until the drop the fake held 1.5 A: nothing else reset it (no close() ran).
-    before = [e for e in applied if last_cmd - 0.2 < e["t"] < hb["t"] - 1e-9]
+    # Until the drop the fake held 1.5 A: nothing else reset it (no close() ran). A loaded
+    # machine may stall the host for more than the timeout before the kill; the fake then
+    # dropped to 0 A as it must (its drop has the timeout's own time stamp), and the held
+    # window starts after that drop.
+    earlier = [e["t"] for e in timeouts if e["t"] < hb["t"] - 1e-9]
+    window_start_s = max([last_cmd - 0.2, *earlier])
+    before = [e for e in applied if window_start_s < e["t"] < hb["t"] - 1e-9]
+    # The fake logs changes only: the last change before the drop is the 1.5 A it held.
+    held = [e for e in applied if e["t"] < hb["t"] - 1e-9][-1]
+    assert held["cause"] == "command" and held["current_a"] == pytest.approx(1.5, abs=1e-3)
     assert all(e["current_a"] == pytest.approx(1.5, abs=1e-3) for e in before), before
     drop_s = drops[0]["t"] - last_cmd
     print(f"\n{name}: last command -> 0 A in {drop_s * 1e3:.2f} ms (fake's own clock)")
