@@ -3,7 +3,7 @@
 One tick per command: :meth:`SimSensorPort.read` measures the plant as it is now, and
 :meth:`SimCurrentPort.write` applies the current for one tick and advances the plant.
 The first ``estimator.offset_window_s`` of ticks are the activation window: the seat is
-at rest and the platform has not started, exactly as in :mod:`seatctl.simulation`, so a
+at rest and the platform has not started, exactly as in :mod:`seatctl.kernels.simulation`, so a
 virtual-clock ``seatctl run`` reproduces ``seatctl simulate`` sample for sample.
 
 The fakes of the hardware far ends (:mod:`drivers.fakes`) run this same seat.
@@ -26,9 +26,9 @@ import numpy as np
 
 from hal import AmplifierStatus, Backend, CurrentPort, Sample, SampleStatus, SensorPort
 from seatctl.config import Config
-from seatctl.control.estimator import offset_window_ticks
 from seatctl.excitation import BaseMotion, make_excitation
-from seatctl.model.plant import (
+from seatctl.kernels.control.estimator import offset_window_ticks
+from seatctl.kernels.model.plant import (
     IA,
     Q,
     command_history_size,
@@ -36,7 +36,7 @@ from seatctl.model.plant import (
     plant_step,
     seat_acceleration,
 )
-from seatctl.model.sensors import NoiseStream, measure, noise_seed, sensor_params
+from seatctl.kernels.model.sensors import NoiseStream, measure, noise_seed, sensor_params
 
 _NOISE_BLOCK = 4096
 

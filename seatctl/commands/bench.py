@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         )
         payload["latency"] = result.as_dict()
     else:
-        from seatctl.bench import closed_loop_speed, controller_tick_time, plant_speed
+        from seatctl.studies.bench import closed_loop_speed, controller_tick_time, plant_speed
 
         plant = plant_speed(config, repeats=args.repeats)
         loop = closed_loop_speed(config, repeats=args.repeats)

@@ -36,7 +36,7 @@ EXIT_INTERRUPTED = 130
 
 def register(sub: Any) -> None:
     """Add the ``calibrate-delay`` subcommand."""
-    from seatctl.calibration import ACC_METRICS, CALIBRATABLE, DISP_METRICS
+    from seatctl.studies.calibrate_delay import ACC_METRICS, CALIBRATABLE, DISP_METRICS
 
     p = sub.add_parser(
         "calibrate-delay",
@@ -209,7 +209,11 @@ def parse_weights(text: str) -> tuple[float, float]:
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl calibrate-delay``."""
     from hal import available_backends
-    from seatctl.calibration import (
+    from seatctl.commands.numeric import check_option
+    from seatctl.commands.outputs import check_output_file, prepare_output_dir
+    from seatctl.errors import ConfigError
+    from seatctl.progress import Progress
+    from seatctl.studies.calibrate_delay import (
         DaemonRunner,
         Score,
         SimulatorRunner,
@@ -218,10 +222,6 @@ def run(args: argparse.Namespace) -> int:
         compensated_delay_s,
         tau_grid,
     )
-    from seatctl.commands.numeric import check_option
-    from seatctl.commands.outputs import check_output_file, prepare_output_dir
-    from seatctl.errors import ConfigError
-    from seatctl.progress import Progress
 
     extra = [] if args.backend is None else [f"backend.name={args.backend}"]
     config = config_from_args(args, extra)
@@ -334,8 +334,8 @@ def write_config(source: str | None, target: Path, tau_s: float) -> Path:
     Written atomically (a temporary file renamed over the target), and read back through
     the config schema before it replaces anything.
     """
-    from seatctl.calibration import set_tau_in_yaml
     from seatctl.config import default_config_path, load_config
+    from seatctl.studies.calibrate_delay import set_tau_in_yaml
     from seatctl.textfile import MAX_YAML_BYTES, read_user_text
 
     src = Path(source) if source is not None else default_config_path()
@@ -501,8 +501,8 @@ def write_plot(result: Any, plot_dir: Path) -> Path:
     """Acceleration, relative displacement and score against tau_c (cf. paper Fig. 18)."""
     import numpy as np
 
-    from seatctl.calibration import CalibrationResult
-    from seatctl.plots import plt  # the shared figures' pyplot, on the Agg backend
+    from seatctl.studies.calibrate_delay import CalibrationResult
+    from seatctl.studies.plots import plt  # the shared figures' pyplot, on the Agg backend
 
     assert isinstance(result, CalibrationResult)
     plot_dir.mkdir(parents=True, exist_ok=True)

@@ -83,10 +83,10 @@ def check_workers(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl campaign``."""
     check_workers(args)
-    from seatctl.campaign.executors import make_executor
-    from seatctl.campaign.results import check_out_dir
-    from seatctl.campaign.session import run_campaign
-    from seatctl.campaign.spec import CampaignSpec, load_spec
+    from seatctl.studies.campaign.results import check_out_dir
+    from seatctl.studies.campaign.session import run_campaign
+    from seatctl.studies.campaign.spec import CampaignSpec, load_spec
+    from seatctl.studies.executors import make_executor
 
     spec = load_spec(args.spec, "campaign")
     assert isinstance(spec, CampaignSpec)

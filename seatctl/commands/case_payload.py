@@ -9,7 +9,7 @@ from seatctl.metrics.summary import METRIC_KEYS, Metrics
 if TYPE_CHECKING:
     # The commands import the simulation (and numba) only when they run.
     from seatctl.config import Config
-    from seatctl.simulation import SimulationTrace
+    from seatctl.kernels.simulation import SimulationTrace
 
 
 def case_payload(

@@ -9,6 +9,9 @@ import sys
 from collections.abc import Mapping
 from typing import Any
 
+# Every command's config is finalised here for a run: the kernels must have added their
+# step-stability check to the config engine before the first config is validated.
+import seatctl.kernels  # noqa: F401
 from seatctl.config import Config, load_config
 
 

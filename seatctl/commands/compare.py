@@ -37,9 +37,9 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl compare``."""
-    from seatctl.comparison import plan, run_comparison
-    from seatctl.comparison_report import claims, write_report
     from seatctl.progress import Progress
+    from seatctl.studies.comparison import plan, run_comparison
+    from seatctl.studies.comparison_report import claims, write_report
 
     config = config_from_args(args)
     out = prepare_output_dir("--out", args.out)

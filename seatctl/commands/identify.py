@@ -28,7 +28,7 @@ from seatctl.identify.datasets import (
 )
 from seatctl.identify.inverse_check import check_inverse
 from seatctl.identify.spring_fit import SpringFit, fit_spring
-from seatctl.model.damper import damper_params
+from seatctl.kernels.model.damper import damper_params
 from seatctl.progress import Progress
 
 

@@ -343,7 +343,7 @@ def _handoff_lines(h: HandoffTiming) -> list[str]:
 
 def _handoff_figure(path: Path, h: HandoffTiming, period_s: float) -> Path:
     """Mean and median wake-up latency and compute time against the hand-off offset."""
-    from seatctl.plots import plt  # pyplot with the Agg backend already selected
+    from seatctl.studies.plots import plt  # pyplot with the Agg backend already selected
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     x = np.array(h.offsets)
@@ -386,7 +386,7 @@ def _timing(channels: Mapping[str, NDArray[np.float64]]) -> dict[str, float]:
 def _figures(
     rec: Any, samples: Any, fs_hz: float, out_dir: Path, summary: Mapping[str, str]
 ) -> list[Path]:
-    from seatctl import plots
+    from seatctl.studies import plots
 
     label = summary.get("controller.name", "run")
     title = f"{label} on {summary.get('backend.name', '?')}, {summary.get('excitation.name', '?')}"
@@ -423,7 +423,7 @@ def _timing_histogram(
     path: Path, channels: Mapping[str, NDArray[np.float64]], period_s: float, title: str
 ) -> Path:
     """Log-count histograms of wake-up latency and compute time [µs], period marked."""
-    from seatctl.plots import plt  # pyplot with the Agg backend already selected
+    from seatctl.studies.plots import plt  # pyplot with the Agg backend already selected
 
     fig, axes = plt.subplots(1, len(TIMING_CHANNELS), figsize=(11, 4))
     for ax, (name, what) in zip(np.atleast_1d(axes), TIMING_CHANNELS.items(), strict=True):

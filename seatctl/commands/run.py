@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.errors import UsageError
-from seatctl.keys import METRIC_KEYS
+from seatctl.metrics.keys import METRIC_KEYS
 
 if TYPE_CHECKING:
     from seatctl.config import Config

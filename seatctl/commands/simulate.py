@@ -34,7 +34,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl simulate``."""
-    from seatctl.simulation import simulate
+    from seatctl.kernels.simulation import simulate
 
     config = config_from_args(args, case_overrides(args))
     plot_dir = prepare_output_dir("--plot", args.plot) if args.plot else None
@@ -73,8 +73,8 @@ def run(args: argparse.Namespace) -> int:
 
 def write_plots(result: object, plot_dir: Path) -> list[Path]:
     """Time histories and spectrum of one simulated run."""
-    from seatctl import plots
-    from seatctl.simulation import SimulationResult
+    from seatctl.kernels.simulation import SimulationResult
+    from seatctl.studies import plots
 
     assert isinstance(result, SimulationResult)
     plot_dir.mkdir(parents=True, exist_ok=True)

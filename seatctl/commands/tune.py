@@ -41,11 +41,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl tune``."""
-    from seatctl.campaign.executors import make_executor
-    from seatctl.campaign.results import jsonable
-    from seatctl.campaign.spec import TuneSpec, load_spec
-    from seatctl.campaign.tune import run_tune, write_tune_report, write_tuned_config
     from seatctl.errors import UsageError
+    from seatctl.studies.campaign.results import jsonable
+    from seatctl.studies.campaign.spec import TuneSpec, load_spec
+    from seatctl.studies.campaign.tune import run_tune, write_tune_report, write_tuned_config
+    from seatctl.studies.executors import make_executor
 
     check_workers(args)
     spec = load_spec(args.spec, "tune")

@@ -1,7 +1,7 @@
 """Fit the MR damper's hyperbolic-tangent model to force tests (paper §2.2.1, eq. 5-7).
 
 F = (k1 I + b1) tanh(alpha3 n) + (k2 I + b2) n + f0, n = v + k x, fitted to every test at
-once. The model is evaluated only through :func:`seatctl.model.damper.damper_force_array`,
+once. The model is evaluated only through :func:`seatctl.kernels.model.damper.damper_force_array`,
 the one implementation of the damper law, so what is fitted is exactly what the
 simulator and the controller's inverse use.
 
@@ -35,7 +35,7 @@ from scipy.optimize import least_squares
 from seatctl.config import DamperConfig, build_section
 from seatctl.errors import UsageError
 from seatctl.identify.datasets import FORCE_FLOOR_N, VELOCITY_FLOOR_M_S, ForceTest
-from seatctl.model.damper import DamperParams, damper_force_array
+from seatctl.kernels.model.damper import DamperParams, damper_force_array
 
 #: The fitted parameters, in :class:`DamperParams` order.
 PARAM_NAMES: tuple[str, ...] = ("b1", "k1", "b2", "k2", "alpha3", "k", "f0")

@@ -6,7 +6,7 @@ through the forward model again. The current error shows where the inverse canno
 the current (its guard band around n = 0, where the force hardly depends on current);
 the force error shows what that costs the controller, which only cares about force.
 
-Both directions use the one implementation in :mod:`seatctl.model.damper`. Whether a
+Both directions use the one implementation in :mod:`seatctl.kernels.model.damper`. Whether a
 sample is in the guard band is decided from the forward model alone: the force is linear
 in current, so dF/dI = F(1 A) - F(0 A) exactly, and the inverse gives up where
 |dF/dI| is below the guard.
@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.errors import UsageError
-from seatctl.model.damper import DamperParams, damper_force_array, inverse_current
+from seatctl.kernels.model.damper import DamperParams, damper_force_array, inverse_current
 
 
 @dataclass(frozen=True, slots=True)

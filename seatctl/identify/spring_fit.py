@@ -4,7 +4,7 @@ F = K1 x + K2 x^2 + K3 x^3 + K4 + C_r v is linear in its five parameters, so ord
 linear least squares finds the global optimum in one step. As for the damper, each
 test's rows are weighted by 1 / (peak-to-peak force x sqrt(samples)), so the fit
 minimises the sum of the tests' squared NRMSE. Predictions go through
-:func:`seatctl.model.spring.spring_force` (the one implementation of the spring law) plus
+:func:`seatctl.kernels.model.spring.spring_force` (the one implementation of the spring law) plus
 the preload K4, which the dynamics leave out.
 """
 
@@ -21,7 +21,7 @@ from seatctl.config import SpringConfig, build_section
 from seatctl.errors import UsageError
 from seatctl.identify.damper_fit import FitScores, nrmse, split_holdout
 from seatctl.identify.datasets import ForceTest
-from seatctl.model.spring import SpringParams, spring_force
+from seatctl.kernels.model.spring import SpringParams, spring_force
 
 #: Config keys of the fitted parameters, in design-matrix order.
 SPRING_KEYS: tuple[str, ...] = ("k1_n_m", "k2_n_m2", "k3_n_m3", "k4_n", "c_r_ns_m")

@@ -12,7 +12,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from seatctl.errors import SeatctlError
-from seatctl.keys import METRIC_KEYS as METRIC_KEYS  # re-exported: callers import it here
 from seatctl.metrics.comfort import (
     crest_factor,
     dominant_frequency_amplitude,
@@ -22,6 +21,7 @@ from seatctl.metrics.comfort import (
     rms,
     vdv,
 )
+from seatctl.metrics.keys import METRIC_KEYS as METRIC_KEYS  # re-exported: callers import it here
 from seatctl.metrics.weighting import apply_wk
 
 #: Unit of each field, for tables.

@@ -1,7 +1,7 @@
 """The controller daemon: lifecycle and the 1 kHz loop (DESIGN.md 8).
 
 configure -> activate -> run -> deactivate -> close, as ros2_control's hardware
-lifecycle. Each tick is read -> :func:`seatctl.runtime.tick.control_tick` -> write; the
+lifecycle. Each tick is read -> :func:`seatctl.kernels.tick.control_tick` -> write; the
 safe stop (0 A, amplifier disabled) is done by the driver's own ``safe()`` in
 :meth:`ControlDaemon.deactivate`, which runs on a normal stop, a signal and any exception.
 """
@@ -23,8 +23,9 @@ from hal import Backend, SampleStatus, backend_class
 from hal.errors import HalConfigurationError, HalError
 from seatctl import __version__
 from seatctl.config import Config, evaluation_skip_s
-from seatctl.control.controller import Controller
-from seatctl.control.estimator import (
+from seatctl.errors import ConfigError
+from seatctl.kernels.control.controller import Controller
+from seatctl.kernels.control.estimator import (
     EST_QD,
     EST_X,
     EST_XD,
@@ -36,8 +37,15 @@ from seatctl.control.estimator import (
     new_estimator_state,
     offset_window_ticks,
 )
-from seatctl.control.params import RECORD_NAMES, RECORD_SIZE
-from seatctl.errors import ConfigError
+from seatctl.kernels.control.params import RECORD_NAMES, RECORD_SIZE
+from seatctl.kernels.tick import control_tick, restart_after_stall
+from seatctl.kernels.watchdog import (
+    is_latched,
+    new_watchdog_state,
+    total_trips,
+    trip_counts,
+    watchdog_params,
+)
 from seatctl.runtime.clock import Clock, MonotonicClock, VirtualClock
 from seatctl.runtime.log import get_logger
 from seatctl.runtime.metrics_buffer import MetricsBuffer
@@ -45,15 +53,7 @@ from seatctl.runtime.realtime import apply_realtime, frozen_gc
 from seatctl.runtime.scheduler import Scheduler
 from seatctl.runtime.sdnotify import SdNotifier
 from seatctl.runtime.stop_signals import StopFlag, stop_on_signals
-from seatctl.runtime.tick import control_tick, restart_after_stall
 from seatctl.runtime.timing import TimingStats
-from seatctl.runtime.watchdog import (
-    is_latched,
-    new_watchdog_state,
-    total_trips,
-    trip_counts,
-    watchdog_params,
-)
 
 #: Columns of a daemon recording, one row per tick.
 RECORD_CHANNELS: tuple[str, ...] = (

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from seatctl.kernels.watchdog import REASON_NAMES, STATE_SIZE
 from seatctl.runtime.child_process import start_helper
 from seatctl.runtime.recorder_ring import (
     ERROR_BYTES,
@@ -40,7 +41,6 @@ from seatctl.runtime.recorder_ring import (
     TICK_FIELD,
     Ring,
 )
-from seatctl.runtime.watchdog import REASON_NAMES, STATE_SIZE
 
 __all__ = [
     "COUNTERS_BYTES",
@@ -58,7 +58,7 @@ STOPPED = FAILED
 #: Header words of the counters' text: its length, and its sequence (odd while written).
 COUNTERS_BYTES = ERROR_BYTES
 COUNTERS_SEQ = 6
-#: Names of the watchdog state vector's entries (``seatctl.runtime.watchdog`` layout).
+#: Names of the watchdog state vector's entries (``seatctl.kernels.watchdog`` layout).
 WATCHDOG_COLUMNS: tuple[str, ...] = (
     "wd_sample_age",
     "wd_clean",

@@ -14,8 +14,8 @@ import numpy as np
 import numpy.typing as npt
 
 from seatctl.config import load_config
+from seatctl.kernels.simulation import simulate_trace
 from seatctl.metrics.transmissibility import transmissibility
-from seatctl.simulation import simulate_trace
 
 #: The sweep's band [Hz] (the ``sweep`` excitation spans 0.1-5 Hz).
 BAND_HZ = (0.3, 5.0)

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from aiohttp import WSMsgType, web
 
-from seatctl.runtime.watchdog import REASON_NAMES
+from seatctl.kernels.watchdog import REASON_NAMES
 from seatctl.scope.figures import WINDOW_S, LiveFigures
 from seatctl.scope.passive_model import on_grid, passive_transmissibility
 from seatctl.scope.telemetry_client import Subscription, subscribe

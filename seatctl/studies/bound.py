@@ -34,14 +34,14 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
-from seatctl.comparison import CONSTANT_CURRENTS_A
 from seatctl.config import Config, evaluation_skip_s, with_overrides
 from seatctl.errors import ConfigError, UsageError
 from seatctl.excitation import BaseMotion, make_excitation
+from seatctl.kernels.model.plant import PlantParams, plant_params
+from seatctl.kernels.simulation import SimulationTrace, simulate, simulate_trace, trace_metrics
 from seatctl.metrics.summary import Metrics
 from seatctl.metrics.weighting import wk_sos
-from seatctl.model.plant import PlantParams, plant_params
-from seatctl.simulation import SimulationTrace, simulate, simulate_trace, trace_metrics
+from seatctl.studies.comparison import CONSTANT_CURRENTS_A
 from seatctl.studies.plan_optimiser import PlanObjective, SearchResult, minimise_plan
 from seatctl.studies.plan_playback import play_plan
 

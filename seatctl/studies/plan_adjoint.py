@@ -3,8 +3,8 @@
 The objective of the clairvoyant bound is the mean square of the Wk-weighted seat
 acceleration over the metrics window, J = mean(a_w[k]², k >= start), for a commanded
 current given per tick. Its forward pass (:func:`forward_pass`) integrates the plant
-exactly as :func:`seatctl.model.plant.plant_step` does, operation for operation and with
-the plant's own force (:func:`seatctl.model.plant.suspension_force`), and keeps every RK4
+exactly as :func:`seatctl.kernels.model.plant.plant_step` does, operation for operation and with
+the plant's own force (:func:`seatctl.kernels.model.plant.suspension_force`), and keeps every RK4
 stage; the tests check its states bit for bit against the plant kernel. The Wk cascade is
 :func:`seatctl.metrics.weighting.wk_sos` run as the direct-form-II-transposed recursion of
 ``scipy.signal.sosfilt``.
@@ -17,7 +17,7 @@ The reverse pass is the adjoint of exactly those discrete operations:
   derivatives to the state's adjoint;
 - every RK4 sub-step is differentiated stage by stage, and each stage's share goes to the
   command the delay pipeline fed it (the index rule of
-  :func:`seatctl.model.plant.delayed_command`); the coil lag is the third state.
+  :func:`seatctl.kernels.model.plant.delayed_command`); the coil lag is the third state.
 
 Only the partial derivatives of the force are this module's own (:func:`force_partials`);
 the tests check them against finite differences of the plant's force.
@@ -30,8 +30,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from seatctl.jit import kernel
-from seatctl.model.plant import PlantParams, suspension_force
+from seatctl.kernels.jit import kernel
+from seatctl.kernels.model.plant import PlantParams, suspension_force
 
 
 @kernel
@@ -97,7 +97,7 @@ def sos_filter_transposed(
 def force_partials(
     q: float, qd: float, current_a: float, p: PlantParams
 ) -> tuple[float, float, float]:
-    """Partial derivatives of :func:`seatctl.model.plant.suspension_force`.
+    """Partial derivatives of :func:`seatctl.kernels.model.plant.suspension_force`.
 
     Parameters
     ----------
@@ -131,7 +131,7 @@ def force_partials(
 def command_index(tick: int, fraction: float, p: PlantParams) -> int:
     """Index of the command the coil driver sees at ``tick + fraction``; -1 before the first.
 
-    The index rule of :func:`seatctl.model.plant.delayed_command`.
+    The index rule of :func:`seatctl.kernels.model.plant.delayed_command`.
     """
     index = int(math.floor(tick + fraction - p.delay_ticks + 1e-9))
     return index if index >= 0 else -1
@@ -163,7 +163,7 @@ def forward_pass(
 ) -> None:
     """Run the plant from rest under a commanded current, keeping what the adjoint needs.
 
-    The integration is :func:`seatctl.model.plant.plant_step`'s, operation for operation
+    The integration is :func:`seatctl.kernels.model.plant.plant_step`'s, operation for operation
     (the tests check the states bit for bit against it), with every RK4 stage kept.
 
     Parameters

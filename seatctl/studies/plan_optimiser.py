@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import Bounds, OptimizeResult, minimize
 
-from seatctl.model.plant import PlantParams
+from seatctl.kernels.model.plant import PlantParams
 from seatctl.studies.plan_adjoint import (
     backward_pass,
     forward_pass,

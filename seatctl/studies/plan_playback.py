@@ -14,10 +14,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.config import Config
-from seatctl.control.estimator import offset_window_ticks
 from seatctl.excitation import BaseMotion
-from seatctl.jit import kernel
-from seatctl.model.plant import (
+from seatctl.kernels.control.estimator import offset_window_ticks
+from seatctl.kernels.jit import kernel
+from seatctl.kernels.model.plant import (
     IA,
     QD,
     PlantParams,
@@ -27,8 +27,14 @@ from seatctl.model.plant import (
     plant_step,
     seat_acceleration,
 )
-from seatctl.model.sensors import NoiseStream, SensorParams, measure, noise_seed, sensor_params
-from seatctl.simulation import CHANNELS, SimulationTrace
+from seatctl.kernels.model.sensors import (
+    NoiseStream,
+    SensorParams,
+    measure,
+    noise_seed,
+    sensor_params,
+)
+from seatctl.kernels.simulation import CHANNELS, SimulationTrace
 
 _C = {name: i for i, name in enumerate(CHANNELS)}
 

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.config import load_config
-from seatctl.model.geometry import force_ratios
+from seatctl.kernels.model.geometry import force_ratios
 
 PERIOD_S = 0.001
 

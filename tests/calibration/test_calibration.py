@@ -13,7 +13,9 @@ import pytest
 import yaml
 from caldelay_synth import record
 
-from seatctl.calibration import (
+from seatctl.config import Config, default_config_path, load_config, with_overrides
+from seatctl.errors import ConfigError, UsageError
+from seatctl.studies.calibrate_delay import (
     TAU_PER_DELAY_RELEASE_LIMITED,
     CalibrationResult,
     DaemonRunner,
@@ -31,9 +33,7 @@ from seatctl.calibration import (
     tau_for_delay,
     tau_grid,
 )
-from seatctl.config import Config, default_config_path, load_config, with_overrides
-from seatctl.delay_probe import ProbeOutcome, ProbeRecord
-from seatctl.errors import ConfigError, UsageError
+from seatctl.studies.delay_probe import ProbeOutcome, ProbeRecord
 
 #: Short runs for the tests that check bookkeeping rather than the optimum.
 FAST: dict[str, Any] = {"settle_s": 2.0, "measure_s": 4.0}

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from caldelay_synth import PERIOD_S, damper_shape, record
 
-from seatctl.delay_fit import DelayFit, fit_actuator_delay, relative_motion
 from seatctl.errors import SeatctlError
+from seatctl.studies.delay_fit import DelayFit, fit_actuator_delay, relative_motion
 
 
 def _fit(rec: dict[str, np.ndarray]) -> DelayFit:

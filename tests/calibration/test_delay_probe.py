@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from drivers.sim import SimBackend
 from hal import AmplifierStatus, Backend, CurrentPort, SensorPort
 from seatctl.config import Config, load_config, with_overrides
-from seatctl.delay_probe import (
+from seatctl.studies.delay_probe import (
     MAX_HOLD_S,
     MIN_HOLD_S,
     ProbeBackend,
@@ -166,7 +166,7 @@ def test_stale_sensors_during_the_probe_hold_zero_amps_whatever_the_pattern() ->
 
 @pytest.mark.parametrize(("delay_s", "lag_s"), [(0.010, 0.010), (0.060, 0.010), (0.020, 0.030)])
 def test_probe_and_fit_measure_the_simulated_actuator(delay_s: float, lag_s: float) -> None:
-    from seatctl.calibration import _fit_probe
+    from seatctl.studies.calibrate_delay import _fit_probe
 
     config = _sim_config(**{"plant.delay_s": delay_s, "plant.current_lag_s": lag_s})
     out = run_probe(config, 1.0, 4.0, seed=5)

@@ -12,11 +12,11 @@ from typing import Any
 
 import pytest
 
-import seatctl.calibration as calibration
 import seatctl.runtime.loop as loop
-from seatctl.calibration import DaemonRunner, TrialSpec
+import seatctl.studies.calibrate_delay as calibration
 from seatctl.config import load_config
 from seatctl.errors import SeatctlError
+from seatctl.studies.calibrate_delay import DaemonRunner, TrialSpec
 
 
 def _ending(final_current_a: float, enabled: bool) -> SimpleNamespace:

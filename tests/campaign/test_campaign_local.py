@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from campaign_helpers import small_spec
 
-from seatctl.campaign.results import read_results
 from seatctl.cli import main
+from seatctl.studies.campaign.results import read_results
 
 
 def _summary(out: Path) -> dict[str, object]:

@@ -15,10 +15,10 @@ import pyarrow as pa
 import pytest
 from campaign_helpers import small_spec
 
-from seatctl.campaign.executors import DaskExecutor, LocalExecutor
-from seatctl.campaign.results import read_results
-from seatctl.campaign.session import run_campaign
-from seatctl.campaign.spec import CampaignSpec, parse_campaign
+from seatctl.studies.campaign.results import read_results
+from seatctl.studies.campaign.session import run_campaign
+from seatctl.studies.campaign.spec import CampaignSpec, parse_campaign
+from seatctl.studies.executors import DaskExecutor, LocalExecutor
 
 pytestmark = pytest.mark.slow
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from campaign_helpers import small_spec
 
-from seatctl.campaign.results import ResultStore, read_results, row_schema
-from seatctl.campaign.spec import parse_campaign
+from seatctl.studies.campaign.results import ResultStore, read_results, row_schema
+from seatctl.studies.campaign.spec import parse_campaign
 
 #: 3 controllers x 9 classes x 6 seeds x 3 masses = 486 runs of 5 s.
 SPEC = small_spec(

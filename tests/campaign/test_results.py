@@ -10,15 +10,15 @@ import pyarrow.parquet as pq
 import pytest
 from campaign_helpers import small_spec
 
-from seatctl.campaign.results import (
+from seatctl.errors import UsageError
+from seatctl.studies.campaign.results import (
     PARTS,
     RESULTS,
     ResultStore,
     read_results,
     row_schema,
 )
-from seatctl.campaign.spec import CampaignSpec, parse_campaign
-from seatctl.errors import UsageError
+from seatctl.studies.campaign.spec import CampaignSpec, parse_campaign
 
 
 def _fake_row(spec: CampaignSpec, i: int) -> dict[str, Any]:

@@ -7,8 +7,8 @@ import math
 
 from campaign_helpers import seatctl, small_spec
 
-from seatctl.campaign.runner import run_one, tasks_for
-from seatctl.campaign.spec import parse_campaign
+from seatctl.studies.campaign.runner import run_one, tasks_for
+from seatctl.studies.campaign.spec import parse_campaign
 
 
 def test_row_matches_seatctl_simulate_for_the_same_case() -> None:

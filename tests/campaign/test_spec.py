@@ -8,9 +8,9 @@ from typing import Any
 import pytest
 from campaign_helpers import small_spec
 
-from seatctl.campaign.spec import SpecError, parse_campaign, parse_tune
 from seatctl.cli import main
 from seatctl.config import load_config, with_overrides
+from seatctl.studies.campaign.spec import SpecError, parse_campaign, parse_tune
 
 
 def _error(raw: dict[str, Any]) -> SpecError:

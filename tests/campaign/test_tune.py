@@ -11,11 +11,11 @@ from typing import Any
 import pytest
 import yaml
 
-from seatctl.campaign.spec import parse_tune
-from seatctl.campaign.tune import GainObjective, replace_yaml_values
 from seatctl.cli import main
 from seatctl.config import default_config_path, flatten, load_config, with_overrides
-from seatctl.simulation import simulate
+from seatctl.kernels.simulation import simulate
+from seatctl.studies.campaign.spec import parse_tune
+from seatctl.studies.campaign.tune import GainObjective, replace_yaml_values
 
 
 def tiny_tune(**changes: Any) -> dict[str, Any]:

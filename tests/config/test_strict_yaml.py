@@ -7,7 +7,7 @@ import yaml
 from hypothesis import given
 from hypothesis import strategies as st
 
-from seatctl.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
+from seatctl.config.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
 
 
 def test_duplicate_top_level_block_names_the_key_and_both_lines() -> None:

@@ -4,17 +4,17 @@ import numpy as np
 import pytest
 
 from seatctl.config import CONTROLLERS, EXCITATIONS, load_config
-from seatctl.control.backstepping import _release_limit
-from seatctl.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
-from seatctl.control.params import (
+from seatctl.kernels.control.backstepping import _release_limit
+from seatctl.kernels.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
+from seatctl.kernels.control.params import (
     HELD_CURRENT,
     RECORD_SIZE,
     controller_params,
     controller_state_size,
 )
-from seatctl.runtime.tick import control_tick
-from seatctl.runtime.watchdog import is_latched, new_watchdog_state, watchdog_params
-from seatctl.simulation import simulate_trace
+from seatctl.kernels.simulation import simulate_trace
+from seatctl.kernels.tick import control_tick
+from seatctl.kernels.watchdog import is_latched, new_watchdog_state, watchdog_params
 
 
 def test_abc_tracks_the_reference_where_a_damper_can() -> None:

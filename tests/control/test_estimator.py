@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from seatctl.config import EstimatorConfig, load_config
-from seatctl.control.estimator import (
+from seatctl.kernels.control.estimator import (
     EST_QD,
     EST_XD,
     EST_ZD,
@@ -13,7 +13,7 @@ from seatctl.control.estimator import (
     estimator_step,
     new_estimator_state,
 )
-from seatctl.simulation import simulate_trace
+from seatctl.kernels.simulation import simulate_trace
 
 FS = 1000.0
 
@@ -80,7 +80,7 @@ def test_accelerometer_bias_keeps_displacement_estimates_within_5mm_over_10_minu
 def test_bilinear_biquad_matches_scipy() -> None:
     from scipy import signal
 
-    from seatctl.control.estimator import bilinear_biquad
+    from seatctl.kernels.control.estimator import bilinear_biquad
 
     num, den = (0.3, 2.0, 5.0), (1.0, 1.5, 40.0)
     b, a = bilinear_biquad(num, den, 1000.0)

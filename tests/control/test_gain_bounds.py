@@ -30,7 +30,7 @@ from seatctl.config import (
     load_config,
 )
 from seatctl.errors import ConfigError
-from seatctl.simulation import simulate_trace
+from seatctl.kernels.simulation import simulate_trace
 
 #: Sections whose numeric keys are drawn, by dotted prefix.
 SECTIONS: dict[str, type] = {

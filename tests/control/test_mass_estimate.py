@@ -16,25 +16,25 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from seatctl.config import load_config
-from seatctl.control import mass_estimate as me
-from seatctl.control import passive_gate as pg
-from seatctl.control.controller import Controller, controller_reset
-from seatctl.control.params import (
+from seatctl.kernels.control import mass_estimate as me
+from seatctl.kernels.control import passive_gate as pg
+from seatctl.kernels.control.controller import Controller, controller_reset
+from seatctl.kernels.control.params import (
     COEF_GATE,
     COEF_MASS,
     COEF_MASS_AT,
     controller_params,
     controller_state_size,
 )
-from seatctl.model.plant import (
+from seatctl.kernels.model.plant import (
     actual_current,
     command_history_size,
     plant_params,
     plant_step,
     seat_acceleration,
 )
+from seatctl.kernels.simulation import simulate, simulate_trace
 from seatctl.runtime.loop import run_daemon
-from seatctl.simulation import simulate, simulate_trace
 
 #: Bounds wide enough that the projection cannot make an edge mass pass by itself.
 WIDE = ("controller.mass_min_kg=30", "controller.mass_max_kg=150")
@@ -259,7 +259,7 @@ def test_abcc_over_every_em_class_is_no_worse_than_the_best_constant_current(
 ) -> None:
     # The heavy seat was abcc's weak side (+4.7 % and +7.7 % over EM1-EM9 with 20 s runs,
     # the paper's theta^ at its bound and absolute back-off frequencies).
-    from seatctl.comparison import CONSTANT_CURRENTS_A
+    from seatctl.studies.comparison import CONSTANT_CURRENTS_A
 
     def fw_rms(excitation: str, *overrides: str) -> float:
         config = load_config(

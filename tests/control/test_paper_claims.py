@@ -4,7 +4,7 @@ it does not show (issue: controllers reproduced and beaten in simulation)."""
 import pytest
 
 from seatctl.config import load_config
-from seatctl.simulation import simulate
+from seatctl.kernels.simulation import simulate
 
 
 def _metrics(*overrides: str) -> dict[str, float]:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from seatctl.config import ControllerConfig
-from seatctl.control.reference import (
+from seatctl.kernels.control.reference import (
     STATE_SIZE,
     reference_advance,
     reference_outputs,

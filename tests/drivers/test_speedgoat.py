@@ -32,7 +32,7 @@ from drivers.speedgoat_protocol import (
 )
 from hal import HalConfigurationError, HalConnectionError, SampleStatus
 from seatctl.config import load_config
-from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
+from seatctl.kernels.watchdog import new_watchdog_state, watchdog_params, watchdog_step
 
 N_DATAGRAMS = 12_000
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from seatctl.identify.datasets import ForceTest
-from seatctl.model.damper import DamperParams, damper_force_array
+from seatctl.kernels.model.damper import DamperParams, damper_force_array
 
 #: The provided MR-damper test dataset; CI has shared/ beside the clone.
 DATA_DIR = Path(__file__).parents[2] / ".." / "shared" / "data" / "mr-damper-tests"

@@ -10,7 +10,7 @@ from seatctl.config import DamperConfig
 from seatctl.errors import UsageError
 from seatctl.identify.damper_fit import PARAM_NAMES, fit_damper, nrmse, split_holdout
 from seatctl.identify.datasets import ForceTest
-from seatctl.model.damper import damper_force_array, damper_params
+from seatctl.kernels.model.damper import damper_force_array, damper_params
 
 DEFAULTS = damper_params(DamperConfig())
 

@@ -7,7 +7,7 @@ import pytest
 
 from seatctl.config import DamperConfig
 from seatctl.identify.inverse_check import check_inverse, current_profile
-from seatctl.model.damper import damper_params
+from seatctl.kernels.model.damper import damper_params
 
 DEFAULTS = damper_params(DamperConfig())
 

@@ -13,7 +13,7 @@ from seatctl.cli import main
 from seatctl.config import SpringConfig, load_config
 from seatctl.identify.datasets import ForceTest
 from seatctl.identify.spring_fit import SPRING_KEYS, fit_spring
-from seatctl.model.spring import spring_params
+from seatctl.kernels.model.spring import spring_params
 
 TRUE = SpringConfig()
 

@@ -6,7 +6,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from seatctl.config import DamperConfig
-from seatctl.model.damper import damper_force, damper_force_array, damper_params, inverse_current
+from seatctl.kernels.model.damper import (
+    damper_force,
+    damper_force_array,
+    damper_params,
+    inverse_current,
+)
 
 P = damper_params(DamperConfig())
 

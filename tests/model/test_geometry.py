@@ -5,7 +5,7 @@ import math
 import pytest
 
 from seatctl.config import GeometryConfig
-from seatctl.model.geometry import force_ratios
+from seatctl.kernels.model.geometry import force_ratios
 
 
 def test_force_ratios_match_table_1_geometry() -> None:

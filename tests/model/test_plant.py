@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from seatctl.config import load_config
+from seatctl.kernels.simulation import simulate, simulate_trace
 from seatctl.metrics.transmissibility import resonance_hz, transmissibility
-from seatctl.simulation import simulate, simulate_trace
 
 
 def _resonance(mass_kg: float) -> float:

@@ -27,9 +27,9 @@ from hal import Sample
 from seatctl.cli import main
 from seatctl.config import I_MAX_HARD_LIMIT_A, Config, load_config
 from seatctl.errors import ConfigError
+from seatctl.kernels.watchdog import trip_counts
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import ControlDaemon, StopFlag
-from seatctl.runtime.watchdog import trip_counts
 
 ANY_FLOAT = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),

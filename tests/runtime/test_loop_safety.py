@@ -9,17 +9,17 @@ import numpy as np
 from drivers.sim import SimBackend
 from hal import Sample, SampleStatus
 from seatctl.config import load_config
-from seatctl.control.controller import Controller
-from seatctl.control.estimator import (
+from seatctl.kernels.control.controller import Controller
+from seatctl.kernels.control.estimator import (
     ESTIMATE_SIZE,
     estimator_finish_calibration,
     estimator_params,
     new_estimator_state,
 )
+from seatctl.kernels.tick import control_tick
+from seatctl.kernels.watchdog import is_latched, new_watchdog_state, trip_counts, watchdog_params
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import StopFlag, run_daemon
-from seatctl.runtime.tick import control_tick
-from seatctl.runtime.watchdog import is_latched, new_watchdog_state, trip_counts, watchdog_params
 
 
 def _pipeline(controller: str = "abcc"):  # type: ignore[no-untyped-def]

@@ -19,15 +19,15 @@ from loop_drill_support import FAULT_AT, PASSIVE_A, LoopWrites, passive_config
 from drivers.sim import SimBackend
 from hal import AmplifierStatus, Sample, SensorPort
 from seatctl.config import Config, load_config
-from seatctl.control.controller import Controller
-from seatctl.control.estimator import estimator_finish_calibration, new_estimator_state
 from seatctl.errors import ConfigError
+from seatctl.kernels.control.controller import Controller
+from seatctl.kernels.control.estimator import estimator_finish_calibration, new_estimator_state
+from seatctl.kernels.tick import restart_after_stall
+from seatctl.kernels.watchdog import is_latched, new_watchdog_state, trip_counts
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import RunResult, run_daemon
 from seatctl.runtime.scheduler import Scheduler
-from seatctl.runtime.tick import restart_after_stall
 from seatctl.runtime.timing import TimingStats
-from seatctl.runtime.watchdog import is_latched, new_watchdog_state, trip_counts
 
 STALL_NS = 2_000_000_000
 REARM = 20

@@ -12,8 +12,8 @@ import math
 import pytest
 
 from seatctl.config import load_config
+from seatctl.kernels.simulation import simulate
 from seatctl.runtime.loop import run_daemon
-from seatctl.simulation import simulate
 
 DURATION_S = 5.0
 

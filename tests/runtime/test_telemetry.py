@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from seatctl.kernels.watchdog import STATE_SIZE
 from seatctl.runtime.loop import RECORD_CHANNELS
 from seatctl.runtime.telemetry import WATCHDOG_COLUMNS, Telemetry, resolve_socket_path
-from seatctl.runtime.watchdog import STATE_SIZE
 from seatctl.scope.telemetry_client import Subscription, subscribe
 
 

@@ -15,16 +15,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from seatctl.config import I_MAX_HARD_LIMIT_A, Config, load_config
-from seatctl.control.controller import controller_reset
-from seatctl.control.estimator import (
+from seatctl.kernels.control.controller import controller_reset
+from seatctl.kernels.control.estimator import (
     ESTIMATE_SIZE,
     estimator_finish_calibration,
     estimator_params,
     new_estimator_state,
 )
-from seatctl.control.params import RECORD_SIZE, controller_params, controller_state_size
-from seatctl.runtime.tick import control_tick
-from seatctl.runtime.watchdog import (
+from seatctl.kernels.control.params import RECORD_SIZE, controller_params, controller_state_size
+from seatctl.kernels.tick import control_tick
+from seatctl.kernels.watchdog import (
     WatchdogParams,
     clamp_current,
     is_latched,

@@ -68,9 +68,9 @@ def test_status_line_on_a_tty_replaces_the_periodic_log_line(tmp_path: Path) -> 
 def test_format_status_names_every_figure() -> None:
     import numpy as np
 
+    from seatctl.kernels.watchdog import REASON_NAMES
     from seatctl.runtime.loop import RECORD_CHANNELS
     from seatctl.runtime.telemetry import WATCHDOG_COLUMNS, telemetry_dtype
-    from seatctl.runtime.watchdog import REASON_NAMES
 
     dtype = telemetry_dtype((*RECORD_CHANNELS, *WATCHDOG_COLUMNS))
     rows = np.zeros(100, dtype=dtype)

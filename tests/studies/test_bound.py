@@ -12,10 +12,10 @@ import pytest
 from seatctl.cli import main
 from seatctl.config import load_config
 from seatctl.excitation import make_excitation
-from seatctl.keys import METRIC_KEYS
+from seatctl.kernels.model.plant import plant_params
+from seatctl.kernels.simulation import simulate
+from seatctl.metrics.keys import METRIC_KEYS
 from seatctl.metrics.weighting import wk_sos
-from seatctl.model.plant import plant_params
-from seatctl.simulation import simulate
 from seatctl.studies.bound import BoundResult, compute_bound, plan_statistics
 from seatctl.studies.plan_optimiser import PlanObjective
 

@@ -10,14 +10,14 @@ from scipy import signal
 
 from seatctl.config import load_config
 from seatctl.excitation import make_excitation
-from seatctl.metrics.weighting import apply_wk, wk_sos
-from seatctl.model.plant import (
+from seatctl.kernels.model.plant import (
     command_history_size,
     plant_params,
     plant_step,
     seat_acceleration,
     suspension_force,
 )
+from seatctl.metrics.weighting import apply_wk, wk_sos
 from seatctl.studies.plan_adjoint import (
     force_partials,
     forward_pass,

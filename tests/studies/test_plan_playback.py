@@ -7,7 +7,7 @@ import pytest
 
 from seatctl.config import load_config
 from seatctl.excitation import make_excitation
-from seatctl.simulation import simulate, trace_metrics
+from seatctl.kernels.simulation import simulate, trace_metrics
 from seatctl.studies.plan_playback import play_plan
 
 

@@ -1,0 +1,166 @@
+"""Controller parameters and the layout of controller state and record vectors."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from seatctl.config import Config
+from seatctl.kernels.control.mass_estimate import COEF_SIZE as MASS_COEF_SIZE
+from seatctl.kernels.control.mass_estimate import (
+    mass_estimate_coefficients,
+    mass_estimate_state_size,
+)
+from seatctl.kernels.control.passive_gate import COEF_SIZE as GATE_COEF_SIZE
+from seatctl.kernels.control.passive_gate import STATE_SIZE as GATE_STATE_SIZE
+from seatctl.kernels.control.passive_gate import passive_gate_coefficients
+from seatctl.kernels.control.reference import STATE_SIZE as REFERENCE_STATE_SIZE
+from seatctl.kernels.control.reference import ReferenceParams, reference_params
+from seatctl.kernels.model.plant import PlantParams, plant_params
+
+#: Controller kinds, by config name.
+KIND_PASSIVE, KIND_SKYHOOK, KIND_ABC, KIND_ABCC, KIND_ABCC_PAPER = range(5)
+KINDS: dict[str, int] = {
+    "passive": KIND_PASSIVE,
+    "skyhook": KIND_SKYHOOK,
+    "abc": KIND_ABC,
+    "abcc": KIND_ABCC,
+    "abcc-paper": KIND_ABCC_PAPER,
+}
+
+#: Compensator variants of the backstepping law.
+COMP_NONE, COMP_PAPER, COMP_PREDICTIVE = 0, 1, 2
+
+# Controller state: reference model first, then theta^, the mean squares of relative
+# velocity and acceleration (back-off), the low-passed accelerations (prediction), the
+# current held by the release-rate limit, then the force memory ring, then the blocks of
+# the seated-mass identification and of the passive gate (their offsets are in ``coef``).
+THETA_HAT = REFERENCE_STATE_SIZE
+MS_REL_VEL = THETA_HAT + 1
+MS_REL_ACC = MS_REL_VEL + 1
+LP_ACC_SEAT = MS_REL_ACC + 1
+LP_ACC_REL = LP_ACC_SEAT + 1
+HELD_CURRENT = LP_ACC_REL + 1
+RING_POS = HELD_CURRENT + 1
+RING_START = RING_POS + 1
+
+# The coefficient vector ``ControllerParams.coef``: the mass identification's block, the
+# passive gate's block, abcc's use of them, and where their state blocks start.
+COEF_MASS = 0
+COEF_GATE = COEF_MASS + MASS_COEF_SIZE
+COEF_THETA_IDENTIFIED = COEF_GATE + GATE_COEF_SIZE
+COEF_BACKOFF_MASS_REF = COEF_THETA_IDENTIFIED + 1
+COEF_MASS_AT = COEF_BACKOFF_MASS_REF + 1
+COEF_GATE_AT = COEF_MASS_AT + 1
+COEF_SIZE = COEF_GATE_AT + 1
+
+#: What every controller writes to its record vector each tick.
+#: ``mass_estimate`` is the law's estimate of the seated mass [kg] (0 for a law without).
+REC_FORCE, REC_X1R, REC_X2R, REC_THETA, REC_E1, REC_E2, REC_S, REC_MASS = range(8)
+RECORD_SIZE = 8
+RECORD_NAMES = (
+    "force_desired",
+    "x1r",
+    "x2r",
+    "theta_hat",
+    "e1",
+    "e2",
+    "comp_s",
+    "mass_estimate",
+)
+
+
+class ControllerParams(NamedTuple):
+    """Everything a controller kernel needs, as one immutable value.
+
+    ``model`` is the controller's own model of the plant (ratios, spring, damper); in the
+    simulator it comes from the same config as the plant, on a rig from identification.
+    ``coef`` holds the settings of the mass identification and the passive gate (layout
+    ``COEF_*``) as one array, which the daemon's per-tick call passes almost for free.
+    """
+
+    kind: int
+    passive_current_a: float
+    i_min_a: float
+    i_max_a: float
+    k1: float
+    k2: float
+    r: float
+    theta_min: float
+    theta_max: float
+    theta_init: float
+    period_s: float
+    tau_c_ticks: int
+    backoff_start_rad_s: float
+    backoff_end_rad_s: float
+    backoff_alpha: float
+    predict_alpha: float
+    release_step_a: float
+    release_step_backoff_a: float
+    ref: ReferenceParams
+    model: PlantParams
+    coef: NDArray[np.float64]
+
+
+def controller_params(config: Config) -> ControllerParams:
+    """Kernel parameters from the resolved config (``controller.*`` and the plant model)."""
+    c = config.controller
+    period_s = config.runtime.period_s
+    tau_c_ticks = int(math.floor(c.tau_c_s / period_s + 0.5))
+    coef = np.zeros(COEF_SIZE)
+    coef[COEF_MASS:COEF_GATE] = mass_estimate_coefficients(
+        period_s=period_s,
+        band_low_hz=c.mass_band_low_hz,
+        band_high_hz=c.mass_band_high_hz,
+        forget_s=c.mass_forget_s,
+        min_excitation_m_s2=c.mass_min_excitation_m_s2,
+        mass_min_kg=c.mass_min_kg,
+        mass_max_kg=c.mass_max_kg,
+        mass_init_kg=c.mass_init_kg,
+        delay_s=config.plant.delay_s if c.model_delay_s < 0.0 else c.model_delay_s,
+        lag_s=config.plant.current_lag_s if c.model_lag_s < 0.0 else c.model_lag_s,
+    )
+    coef[COEF_GATE:COEF_THETA_IDENTIFIED] = passive_gate_coefficients(
+        period_s=period_s,
+        enabled=c.passive_gate,
+        window_s=c.passive_gate_window_s,
+        decide_s=c.passive_gate_decide_s,
+        ratio_start=c.passive_gate_start,
+        ratio_end=c.passive_gate_end,
+    )
+    coef[COEF_THETA_IDENTIFIED] = 1.0 if c.abcc_theta == "identified" else 0.0
+    coef[COEF_BACKOFF_MASS_REF] = c.backoff_mass_ref_kg
+    mass_at = RING_START + max(tau_c_ticks, 1)
+    coef[COEF_MASS_AT] = mass_at
+    coef[COEF_GATE_AT] = mass_at + mass_estimate_state_size(coef, COEF_MASS)
+    return ControllerParams(
+        kind=KINDS[c.name],
+        passive_current_a=min(c.passive_current_a, config.watchdog.i_max_a),
+        i_min_a=min(c.i_min_a, config.watchdog.i_max_a),
+        i_max_a=config.watchdog.i_max_a,
+        k1=c.k1,
+        k2=c.k2,
+        r=c.r,
+        theta_min=1.0 / c.mass_max_kg,
+        theta_max=1.0 / c.mass_min_kg,
+        theta_init=1.0 / c.mass_init_kg,
+        period_s=period_s,
+        tau_c_ticks=tau_c_ticks,
+        backoff_start_rad_s=2.0 * math.pi * c.backoff_start_hz,
+        backoff_end_rad_s=2.0 * math.pi * c.backoff_end_hz,
+        backoff_alpha=min(1.0, period_s / c.backoff_window_s),
+        predict_alpha=1.0 - math.exp(-2.0 * math.pi * c.predict_filter_hz * period_s),
+        release_step_a=c.release_rate_a_s * period_s if c.release_rate_a_s > 0 else math.inf,
+        release_step_backoff_a=c.release_rate_backoff_a_s * period_s,
+        ref=reference_params(c),
+        model=plant_params(config.plant, period_s),
+        coef=coef,
+    )
+
+
+def controller_state_size(p: ControllerParams) -> int:
+    """Length of the state vector for these parameters."""
+    return int(p.coef[COEF_GATE_AT]) + GATE_STATE_SIZE

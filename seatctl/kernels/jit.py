@@ -1,0 +1,85 @@
+"""The one place that decides how hot kernels are compiled.
+
+Kernels are compiled with numba and cached on disk, so a restarted daemon loads machine
+code instead of compiling, and are called both by the 1 kHz daemon, one tick at a time,
+and by the simulator's whole-run loop. Set ``NUMBA_DISABLE_JIT=1`` to run them as plain
+Python.
+
+numba keys each cached function on its own file only, so a kernel that inlines a kernel
+from another file would keep the old machine code after that other file changed. The
+cache therefore lives in a folder named after a hash of every kernel source file: any
+change to any of them starts a fresh cache. The folder is ``$SEATCTL_CACHE_DIR``, else
+systemd's ``$CACHE_DIRECTORY``, else ``$XDG_CACHE_HOME/seatctl`` (``~/.cache/seatctl``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar, cast
+
+import numba
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_PACKAGE = Path(__file__).resolve().parent
+#: Files whose kernels inline each other; all of them key the cache.
+_KERNEL_SOURCES = (
+    "jit.py",
+    "model/spring.py",
+    "model/damper.py",
+    "model/plant.py",
+    "model/sensors.py",
+    "control/estimator.py",
+    "control/reference.py",
+    "control/params.py",
+    "control/mass_estimate.py",
+    "control/passive_gate.py",
+    "control/skyhook.py",
+    "control/backstepping.py",
+    "control/controller.py",
+    "watchdog.py",
+    "tick.py",
+    "simulation.py",
+)
+
+
+def _sources_digest() -> str:
+    digest = hashlib.sha256(numba.__version__.encode())
+    for name in _KERNEL_SOURCES:
+        path = _PACKAGE / name
+        digest.update(name.encode())
+        try:
+            digest.update(path.read_bytes())
+        except OSError:
+            digest.update(b"missing")
+    return digest.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """Folder holding the compiled kernels of this exact source."""
+    root = os.environ.get("SEATCTL_CACHE_DIR") or os.environ.get("CACHE_DIRECTORY")
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        root = str(Path(xdg) / "seatctl")
+    return Path(root.split(":")[0]) / f"numba-{_sources_digest()}"
+
+
+def _configure_cache() -> None:
+    target = cache_dir()
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # numba falls back to __pycache__ beside the sources
+    numba.config.CACHE_DIR = str(target)  # type: ignore[attr-defined]
+
+
+_configure_cache()
+
+
+def kernel(func: F) -> F:
+    """Compile ``func`` as a cached, GIL-free numba kernel (no fastmath: results must be
+    bit-identical between the per-tick and the whole-run callers)."""
+    return cast(F, numba.njit(cache=True, nogil=True)(func))
