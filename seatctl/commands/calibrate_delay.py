@@ -335,8 +335,8 @@ def write_config(source: str | None, target: Path, tau_s: float) -> Path:
     the config schema before it replaces anything.
     """
     from seatctl.config import default_config_path, load_config
+    from seatctl.io.textfile import MAX_YAML_BYTES, read_user_text
     from seatctl.studies.calibrate_delay import set_tau_in_yaml
-    from seatctl.textfile import MAX_YAML_BYTES, read_user_text
 
     src = Path(source) if source is not None else default_config_path()
     text = read_user_text(src, max_bytes=MAX_YAML_BYTES, what="a YAML config file")

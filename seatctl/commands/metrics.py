@@ -13,7 +13,7 @@ import numpy as np
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.errors import InputFileError
-from seatctl.metrics.loading import Recording, load_recording
+from seatctl.io.loaders import SeatSignals, load_recording
 from seatctl.metrics.summary import UNITS, NonFiniteMetricError, compute_metrics
 
 
@@ -65,7 +65,7 @@ def register(sub: Any) -> None:
     parser.set_defaults(handler=run)
 
 
-def _overflow_error(rec: Recording, exc: NonFiniteMetricError) -> InputFileError:
+def _overflow_error(rec: SeatSignals, exc: NonFiniteMetricError) -> InputFileError:
     """Name the file's column whose values are too large, and the largest of them."""
     channels = {
         "acc_seat": (rec.seat_column, rec.acc_seat),

@@ -1,6 +1,6 @@
 """``seatctl report RUN.h5 --out DIR``: metrics, plots and a Markdown page of a daemon run.
 
-Reads a ``seatctl run --record`` file (:func:`seatctl.runtime.recorder.read_recording`),
+Reads a ``seatctl run --record`` file (:func:`seatctl.io.recording.read_recording`),
 computes the DESIGN.md 11 metrics with the recorded config's ``metrics.skip_s`` on the
 samples the daemon actually received, draws the figures ``simulate`` draws plus a
 histogram of the loop's timing, and writes ``report.md`` linking them.
@@ -185,9 +185,9 @@ def write_report(recording: Path, out_dir: Path) -> RunReport:
     UsageError
         ``out_dir`` exists and is not a directory, or cannot be created or written.
     """
-    from seatctl.metrics.loading import load_h5
+    from seatctl.io.loaders import load_h5
+    from seatctl.io.recording import read_recording
     from seatctl.metrics.summary import compute_metrics
-    from seatctl.runtime.recorder import read_recording
 
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"--out {out_dir}: exists and is not a directory")

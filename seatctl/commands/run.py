@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     if config.backend.name == "sim" and config.runtime.pacing == "input":
         raise UsageError("the sim backend has no packets to pace on: use --pacing clock")
     if args.record is not None:
-        from seatctl.runtime.recorder import check_record_target
+        from seatctl.io.record_target import check_record_target
 
         check_record_target(args.record)  # exit 2 before anything is opened or energised
     status = start_status_line(config)

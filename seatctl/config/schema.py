@@ -23,7 +23,7 @@ import yaml
 from seatctl.config.checks import run_config_checks
 from seatctl.config.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
 from seatctl.errors import ConfigError, InputFileError
-from seatctl.textfile import MAX_YAML_BYTES, read_user_text
+from seatctl.io.textfile import MAX_YAML_BYTES, read_user_text
 
 #: Hard ceiling of the damper current; the watchdog enforces it whatever the config says.
 I_MAX_HARD_LIMIT_A = 2.0
@@ -725,7 +725,7 @@ def read_yaml(path: Path, option: str = "--config") -> dict[str, Any]:
     ------
     ConfigError
         Keyed by ``option`` when the file is not a regular UTF-8 file of at most
-        :data:`~seatctl.textfile.MAX_YAML_BYTES`, not valid YAML or not a mapping; keyed
+        :data:`~seatctl.io.textfile.MAX_YAML_BYTES`, not valid YAML or not a mapping; keyed
         by the dotted key when a mapping holds a key twice (with both lines).
     """
     path = resolve_config_path(path)

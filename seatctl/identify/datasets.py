@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from scipy.signal import savgol_filter
 
 from seatctl.errors import InputFileError
-from seatctl.textfile import read_user_text
+from seatctl.io.textfile import read_user_text
 
 #: Default window of the velocity-deriving filter [s].
 VELOCITY_WINDOW_S = 0.02

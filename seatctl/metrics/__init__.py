@@ -1,7 +1,7 @@
 """ISO 2631-1 comfort metrics: Wk weighting, FW-RMS, VDV, MTVV, SEAT, motion statistics.
 
 Pure functions of sampled signals (no clocks, files or logging), except
-:mod:`seatctl.metrics.loading`, which reads recordings for ``seatctl metrics``.
+:mod:`seatctl.io.loaders`, which reads recordings for ``seatctl metrics``.
 """
 
 from seatctl.metrics.comfort import (

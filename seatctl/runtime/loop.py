@@ -24,6 +24,7 @@ from hal.errors import HalConfigurationError, HalError
 from seatctl import __version__
 from seatctl.config import Config, evaluation_skip_s
 from seatctl.errors import ConfigError
+from seatctl.io.channels import HEAD_CHANNELS, TAIL_CHANNELS, channel_offsets, daemon_channels
 from seatctl.kernels.control.controller import Controller
 from seatctl.kernels.control.estimator import (
     EST_QD,
@@ -37,7 +38,7 @@ from seatctl.kernels.control.estimator import (
     new_estimator_state,
     offset_window_ticks,
 )
-from seatctl.kernels.control.params import RECORD_NAMES, RECORD_SIZE
+from seatctl.kernels.control.params import RECORD_NAMES
 from seatctl.kernels.tick import control_tick, restart_after_stall
 from seatctl.kernels.watchdog import (
     is_latched,
@@ -56,26 +57,14 @@ from seatctl.runtime.stop_signals import StopFlag, stop_on_signals
 from seatctl.runtime.timing import TimingStats
 
 #: Columns of a daemon recording, one row per tick.
-RECORD_CHANNELS: tuple[str, ...] = (
-    "t",
-    "seq",
-    "acc_seat",
-    "acc_base",
-    "rel_disp",
-    "i_meas",
-    "i_cmd",
-    *RECORD_NAMES,
-    "est_x",
-    "est_xd",
-    "est_zd",
-    "est_qd",
-    "wake_latency_s",
-    "compute_s",
-    "missed",
-    "fresh",
-    "latched",
+RECORD_CHANNELS: tuple[str, ...] = daemon_channels(RECORD_NAMES)
+_AT = channel_offsets(RECORD_CHANNELS)
+#: The row's columns the loop fills, by name; the controller's record is one slice.
+_T, _SEQ, _ACC_SEAT, _ACC_BASE, _REL_DISP, _I_MEAS, _I_CMD = (_AT[n] for n in HEAD_CHANNELS)
+_REC = slice(_AT[RECORD_NAMES[0]], _AT[RECORD_NAMES[-1]] + 1)
+(_EST_X, _EST_XD, _EST_ZD, _EST_QD, _WAKE, _COMPUTE, _MISSED, _FRESH, _LATCHED) = (
+    _AT[n] for n in TAIL_CHANNELS
 )
-_COL = {name: i for i, name in enumerate(RECORD_CHANNELS)}
 
 _AMPLIFIER_FAULT_BITS = int(SampleStatus.AMPLIFIER_THERMAL | SampleStatus.AMPLIFIER_FAULT)
 _SENSOR_FAULT_BIT = int(SampleStatus.SENSOR_FAULT)
@@ -497,24 +486,23 @@ class ControlDaemon:
             if fresh:
                 buffer.append(acc_seat, acc_base, rel_disp, current)
             if recorder is not None or telemetry is not None:
-                row[0] = tick * period_s
-                row[1] = sample.seq if sample is not None else -1
-                row[2] = acc_seat
-                row[3] = acc_base
-                row[4] = rel_disp
-                row[5] = sample.i_meas if sample is not None else nan
-                row[6] = current
-                row[7 : 7 + RECORD_SIZE] = rec
-                base = 7 + RECORD_SIZE
-                row[base] = est[EST_X]
-                row[base + 1] = est[EST_XD]
-                row[base + 2] = est[EST_ZD]
-                row[base + 3] = est[EST_QD]
-                row[base + 4] = wake_latency_s
-                row[base + 5] = compute_s
-                row[base + 6] = missed
-                row[base + 7] = 1.0 if fresh else 0.0
-                row[base + 8] = 1.0 if latched else 0.0
+                row[_T] = tick * period_s
+                row[_SEQ] = sample.seq if sample is not None else -1
+                row[_ACC_SEAT] = acc_seat
+                row[_ACC_BASE] = acc_base
+                row[_REL_DISP] = rel_disp
+                row[_I_MEAS] = sample.i_meas if sample is not None else nan
+                row[_I_CMD] = current
+                row[_REC] = rec
+                row[_EST_X] = est[EST_X]
+                row[_EST_XD] = est[EST_XD]
+                row[_EST_ZD] = est[EST_ZD]
+                row[_EST_QD] = est[EST_QD]
+                row[_WAKE] = wake_latency_s
+                row[_COMPUTE] = compute_s
+                row[_MISSED] = missed
+                row[_FRESH] = 1.0 if fresh else 0.0
+                row[_LATCHED] = 1.0 if latched else 0.0
                 if recorder is not None:
                     recorder.append(row)
                 if telemetry is not None:

@@ -1,20 +1,6 @@
 """HDF5 recorder: one row per tick, written by a separate process, readable after kill -9.
 
-File layout (chosen so MATLAB's ``h5read`` and pandas need no glue):
-
-- ``/data``: one resizable, chunked, 1-D dataset of a **compound** type, one row per
-  tick: field ``tick`` (int64, the append count, so gaps from dropped blocks show) and
-  one float64 field per channel, in the order given; every chunk carries a Fletcher-32
-  checksum, so damage is found on reading. MATLAB:
-  ``d = h5read('run.h5', '/data'); plot(d.tick, d.acc_seat)`` (a struct of column
-  vectors). Python: ``pandas.DataFrame(h5py.File('run.h5')['data'][()])`` gives one
-  column per channel, or :func:`read_recording`.
-- Root attributes: ``seatctl_version``, ``channels`` (names, in order), ``period_s``,
-  ``block_ticks``, ``flush_interval_s``, ``created_utc``, the caller's ``attrs`` (for a
-  config: ``config_json`` plus one flat attribute per dotted key, see
-  :func:`config_attrs`), and, written by :meth:`Recorder.close`, ``ticks``,
-  ``rows_written``, ``dropped_blocks``, ``complete`` (1), ``closed_utc``. Booleans are
-  stored as 0/1 integers, which every HDF5 reader understands alike.
+The file it writes is laid out as :mod:`seatctl.io.format` describes.
 
 Who does what: the loop copies each row into a block of a preallocated ring in shared
 memory (:mod:`seatctl.runtime.recorder_ring`) and hands full blocks over by bumping a
@@ -46,14 +32,13 @@ import json
 import os
 import re
 import select
-import stat
 import subprocess
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -61,50 +46,24 @@ import numpy.typing as npt
 from seatctl import __version__
 from seatctl.config import Config, flatten, to_dict
 from seatctl.errors import InputFileError
+from seatctl.io.format import TICK_FIELD, attr_value, row_dtype
+from seatctl.io.record_target import check_record_target
 from seatctl.runtime.child_process import start_helper
 from seatctl.runtime.recorder_ring import (
     CONSUMED,
     PUBLISHED,
     ROWS_WRITTEN,
-    TICK_FIELD,
     WRITER_DROPPED,
     Ring,
 )
 
-if TYPE_CHECKING:
-    from seatctl.runtime.recording import Recording, read_recording
-
 __all__ = [
     "Recorder",
     "RecorderStats",
-    "Recording",
-    "check_record_target",
     "config_attrs",
-    "read_recording",
 ]
 
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-#: Kernel pseudo-filesystems: files there are interfaces to the kernel, not storage.
-PSEUDO_FILESYSTEMS = frozenset(
-    {
-        "proc",
-        "sysfs",
-        "cgroup",
-        "cgroup2",
-        "debugfs",
-        "tracefs",
-        "securityfs",
-        "devpts",
-        "configfs",
-        "bpf",
-        "pstore",
-        "efivarfs",
-        "fusectl",
-        "binfmt_misc",
-        "mqueue",
-        "hugetlbfs",
-    }
-)
 #: How long the recorder process may take to start and create the file [s].
 START_TIMEOUT_S = 60.0
 #: How long close() waits for the last blocks and the final attributes [s].
@@ -129,107 +88,6 @@ def config_attrs(config: Config) -> dict[str, Any]:
     out.update(flatten(config))
     out["period_s"] = config.runtime.period_s
     return out
-
-
-def _attr_value(value: Any) -> Any:
-    # HDF5 has no portable boolean (h5py writes an enum that MATLAB shows oddly), and
-    # nested values have no attribute type at all: 0/1 integers and JSON text instead.
-    if isinstance(value, bool | np.bool_):
-        return int(value)
-    if value is None:
-        return "null"
-    if isinstance(value, Mapping | list | tuple):
-        return json.dumps(value, default=str)
-    return value
-
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def __getattr__(name: str) -> Any:
-    # The reader is re-exported for callers that know it from here, but imported only
-    # when asked for: the daemon itself never needs h5py (~0.2 s of its start-up).
-    if name in ("Recording", "read_recording"):
-        from seatctl.runtime import recording
-
-        return getattr(recording, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def _filesystem_type(directory: Path) -> str:
-    # The mount that holds `directory`: the longest mount point that is a prefix of it.
-    best, fstype = "", ""
-    try:
-        with open("/proc/self/mountinfo", encoding="utf-8") as mounts:
-            for line in mounts:
-                fields = line.split()
-                if " - " not in line or len(fields) < 5:
-                    continue
-                point = fields[4].replace("\\040", " ")
-                inside = str(directory) == point or str(directory).startswith(
-                    point.rstrip("/") + "/"
-                )
-                if inside and len(point) >= len(best):
-                    best, fstype = point, line.split(" - ", 1)[1].split()[0]
-    except OSError:
-        return ""
-    return fstype
-
-
-def check_record_target(path: str | Path) -> Path:
-    """Check that a recording can be created at ``path``, before anything is energised.
-
-    The file is created (empty) to prove it: a read-only folder, a missing folder, a
-    directory, a device such as ``/dev/null`` or a file on a kernel pseudo-filesystem
-    (``/proc``, ``/sys``) is refused with the path and the reason.
-
-    Parameters
-    ----------
-    path
-        The ``--record`` file.
-
-    Returns
-    -------
-    Path
-        The path, resolved (symbolic links followed).
-
-    Raises
-    ------
-    InputFileError
-        When no recording can be written there.
-    """
-    given = str(path)
-    resolved = Path(path).expanduser().resolve()
-    folder = resolved.parent
-    fstype = _filesystem_type(folder)
-    if fstype in PSEUDO_FILESYSTEMS:
-        raise InputFileError(
-            given,
-            f"--record: {folder} is on a kernel pseudo-filesystem ({fstype}), not storage "
-            "(allowed: a regular file on a disk or tmpfs)",
-        )
-    if resolved.is_dir():
-        raise InputFileError(given, "--record: is a directory (allowed: a regular file)")
-    if resolved.exists() and not resolved.is_file():
-        raise InputFileError(
-            given, "--record: is a device, pipe or socket (allowed: a regular file)"
-        )
-    if not folder.is_dir():
-        raise InputFileError(given, f"--record: folder {folder} does not exist")
-    try:
-        fd = os.open(resolved, os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC, 0o644)
-        try:
-            is_regular = stat.S_ISREG(os.fstat(fd).st_mode)
-        finally:
-            os.close(fd)
-    except OSError as exc:
-        raise InputFileError(
-            given, f"--record: cannot create the file: {exc.strerror or exc}"
-        ) from exc
-    if not is_regular:
-        raise InputFileError(given, "--record: not a regular file (allowed: a regular file)")
-    return resolved
 
 
 @dataclass(frozen=True, slots=True)
@@ -343,7 +201,7 @@ class Recorder:
         self._width = len(names)
         self._buffers = buffers
         self._drop_when_behind = drop_when_behind
-        self.dtype = np.dtype([(TICK_FIELD, "<i8")] + [(name, "<f8") for name in names])
+        self.dtype = row_dtype(names)
         self._ring = Ring.create(buffers, block_ticks, self.dtype)
         # Each block is viewed twice: as records for the file, and as a plain
         # (rows, 1 + channels) float64 matrix so that append is one row copy.
@@ -374,7 +232,7 @@ class Recorder:
             "created_utc": datetime.now(UTC).isoformat(),
             "complete": 0,
         }
-        root.update({key: _attr_value(value) for key, value in attrs.items()})
+        root.update({key: attr_value(value) for key, value in attrs.items()})
         if period_s is not None:
             root["period_s"] = float(period_s)
         spec = {

@@ -37,11 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["DATASET", "HEADER_WORDS", "TICK_FIELD", "Ring", "ring_bytes"]
-
-#: The recording's table, and its first field (the append count of each row).
-DATASET = "data"
-TICK_FIELD = "tick"
+__all__ = ["HEADER_WORDS", "Ring", "ring_bytes"]
 
 HEADER_WORDS = 16
 PUBLISHED = 0

@@ -36,12 +36,11 @@ from typing import Any
 import h5py
 import numpy as np
 
+from seatctl.io.format import DATASET, row_dtype
 from seatctl.runtime.recorder_ring import (
     CONSUMED,
-    DATASET,
     PUBLISHED,
     ROWS_WRITTEN,
-    TICK_FIELD,
     WRITER_DROPPED,
     Ring,
 )
@@ -269,7 +268,7 @@ def serve(fd: int, log: Any) -> None:
         return
     spec = json.loads(lines.pop(0))
     _keep_off_cpu(int(spec.get("avoid_cpu", -1)))
-    dtype = np.dtype([(TICK_FIELD, "<i8")] + [(name, "<f8") for name in spec["channels"]])
+    dtype = row_dtype(spec["channels"])
     ring = Ring.attach(fd, int(spec["buffers"]), int(spec["block_ticks"]), dtype)
     writer = _Writer(spec, ring, log)
     _KEEP_ALIVE.append(writer)

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from seatctl.io.format import row_dtype
 from seatctl.kernels.watchdog import REASON_NAMES, STATE_SIZE
 from seatctl.runtime.child_process import start_helper
 from seatctl.runtime.recorder_ring import (
@@ -38,7 +39,6 @@ from seatctl.runtime.recorder_ring import (
     ERROR_TEXT_BYTES,
     FAILED,
     PUBLISHED,
-    TICK_FIELD,
     Ring,
 )
 
@@ -77,7 +77,7 @@ SOCKET_NAME = "telemetry.sock"
 
 def telemetry_dtype(channels: Sequence[str]) -> np.dtype[np.void]:
     """Row type of the ring: ``tick`` (int64) then one float64 per channel."""
-    return np.dtype([(TICK_FIELD, "<i8")] + [(name, "<f8") for name in channels])
+    return row_dtype(channels)
 
 
 def default_socket_path() -> Path:

@@ -172,7 +172,7 @@ class RecordingSource:
     """A recording as frames: the 10 s window that ends at a chosen time."""
 
     def __init__(self, path: Path) -> None:
-        from seatctl.runtime.recording import read_recording
+        from seatctl.io.recording import read_recording
 
         recording = read_recording(path)
         names = list(recording.channels)

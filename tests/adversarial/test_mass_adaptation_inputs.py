@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from seatctl.runtime.recorder import read_recording
+from seatctl.io.recording import read_recording
 
 
 def _seatctl() -> list[str]:

@@ -35,7 +35,7 @@ from seatctl_children import (
 )
 
 from drivers.sim import APPLIED_LOG_ENV
-from seatctl.runtime.recorder import read_recording
+from seatctl.io.recording import read_recording
 from seatctl.runtime.stop_signals import TERMINATING_SIGNALS, signal_name
 
 #: The passive law at a constant current makes "armed" and "latched" visible as 1 A / 0 A.

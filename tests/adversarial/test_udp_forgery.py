@@ -38,7 +38,7 @@ from drivers.fakes.target import FakeTarget
 from drivers.link_key import LinkKey, load_key_file
 from drivers.speedgoat_protocol import SensorPacket, pack_sensor
 from seatctl.config import load_config
-from seatctl.runtime.recorder import read_recording
+from seatctl.io.recording import read_recording
 
 REPO = Path(__file__).resolve().parents[2]
 RIG = REPO / "configs" / "rig-udp.yaml"

@@ -19,8 +19,8 @@ from seatctl_children import Daemon, child_env, json_payload, read_applied_log
 
 from drivers.sim import APPLIED_LOG_ENV
 from seatctl.commands.report import write_report
+from seatctl.io.recording import read_recording
 from seatctl.runtime.loop import RECORD_CHANNELS
-from seatctl.runtime.recorder import read_recording
 
 RUN_FOR_S = 2.0
 

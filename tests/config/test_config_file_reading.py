@@ -10,7 +10,7 @@ import pytest
 
 from seatctl.config import load_config, read_yaml
 from seatctl.errors import ConfigError
-from seatctl.textfile import MAX_YAML_BYTES
+from seatctl.io.textfile import MAX_YAML_BYTES
 
 
 def test_a_second_watchdog_block_does_not_replace_the_first(tmp_path: Path) -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from seatctl.errors import InputFileError
-from seatctl.metrics.loading import LOADERS, load_recording
+from seatctl.io.loaders import LOADERS, load_recording
 
 
 def _write(path: Path, text: str) -> Path:

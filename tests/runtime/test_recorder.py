@@ -22,7 +22,8 @@ from tmpfs_mount import mounted_tmpfs
 from seatctl import __version__
 from seatctl.config import load_config
 from seatctl.errors import InputFileError
-from seatctl.runtime.recorder import Recorder, config_attrs, read_recording
+from seatctl.io.recording import read_recording
+from seatctl.runtime.recorder import Recorder, config_attrs
 
 CHANNELS = ("t", "acc_seat", "i_cmd")
 

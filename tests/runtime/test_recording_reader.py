@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 
 from seatctl.errors import InputFileError
-from seatctl.runtime.hdf5_open import read_superblock
-from seatctl.runtime.recorder import Recorder, read_recording
+from seatctl.io.hdf5_open import read_superblock
+from seatctl.io.recording import read_recording
+from seatctl.runtime.recorder import Recorder
 
 CHANNELS = ("t", "acc_seat", "fresh")
 ROWS = 5000

@@ -549,7 +549,7 @@ def _read_spec(path: Path) -> dict[str, Any]:
     import yaml
 
     from seatctl.config.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
-    from seatctl.textfile import MAX_YAML_BYTES, read_user_text
+    from seatctl.io.textfile import MAX_YAML_BYTES, read_user_text
 
     try:
         text = read_user_text(path, max_bytes=MAX_YAML_BYTES, what="a YAML spec")

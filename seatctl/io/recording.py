@@ -1,9 +1,9 @@
-"""Read a recording written by :class:`seatctl.runtime.recorder.Recorder` back from disk.
+"""Read a daemon recording (:mod:`seatctl.io.format`) back from disk: the one Recording.
 
 Whatever the file, the answer is a :class:`Recording` or an
 :class:`~seatctl.errors.InputFileError` naming the file and what is wrong, within a
 fraction of a second: a truncated file (refused from its superblock before HDF5 reads
-it, :mod:`seatctl.runtime.hdf5_open`), a corrupted one (the data chunks carry Fletcher-32
+it, :mod:`seatctl.io.hdf5_open`), a corrupted one (the data chunks carry Fletcher-32
 checksums, the metadata HDF5's own), a file with attributes of the wrong kind. The table
 is read in slices, so Ctrl-C is served between them however large the file.
 """
@@ -22,9 +22,9 @@ import numpy as np
 import numpy.typing as npt
 
 from seatctl.errors import InputFileError
-from seatctl.runtime.hdf5_open import is_checksum_error, open_for_reading
-from seatctl.runtime.recorder_ring import DATASET, TICK_FIELD
-from seatctl.textfile import require_recording_path
+from seatctl.io.format import DATASET, TICK_FIELD
+from seatctl.io.hdf5_open import is_checksum_error, open_for_reading
+from seatctl.io.textfile import require_recording_path
 
 __all__ = ["DATASET", "TICK_FIELD", "Recording", "read_recording"]
 

@@ -1,8 +1,9 @@
-"""Read a recording for ``seatctl metrics``: the one module of the package that does I/O.
+"""Load the seat's signals from a recording file, the reader chosen by the file's suffix.
 
-:func:`load_recording` dispatches on the file suffix through :data:`LOADERS`; each loader
-returns a :class:`Recording` with uniformly sampled, finite channels or refuses the file
-with an :class:`~seatctl.errors.InputFileError` naming the file and the problem.
+:func:`load_recording` dispatches on the file suffix through :data:`LOADERS` (as
+python-can keys its log readers); each loader returns :class:`SeatSignals` with uniformly
+sampled, finite channels or refuses the file with an
+:class:`~seatctl.errors.InputFileError` naming the file and the problem.
 
 CSV layout: one header row of column names (blank lines and lines starting with ``#``
 before or between rows are ignored), then one row per sample. Columns used:
@@ -31,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.errors import InputFileError
-from seatctl.textfile import require_recording_path
+from seatctl.io.textfile import require_recording_path
 
 DEFAULT_SEAT_COLUMN = "acc_seat"
 FALLBACK_SEAT_COLUMN = "acc"
@@ -46,8 +47,10 @@ UNIFORM_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True, slots=True, eq=False)
-class Recording:
-    """Channels of one recording, uniformly sampled and finite.
+class SeatSignals:
+    """The seat's signals from one recording file, uniformly sampled and finite (what
+    ``seatctl metrics`` computes from; the daemon's own file as written is
+    :class:`seatctl.io.recording.Recording`).
 
     Attributes
     ----------
@@ -87,8 +90,8 @@ class Recording:
         return self.acc_seat.size / self.fs_hz
 
 
-#: Loader signature: (path, seat column, base column, sample rate) -> Recording.
-Loader = Callable[[Path, str | None, str | None, float | None], Recording]
+#: Loader signature: (path, seat column, base column, sample rate) -> SeatSignals.
+Loader = Callable[[Path, str | None, str | None, float | None], SeatSignals]
 
 
 def load_recording(
@@ -96,7 +99,7 @@ def load_recording(
     column: str | None = None,
     base_column: str | None = None,
     fs: float | None = None,
-) -> Recording:
+) -> SeatSignals:
     """Load a recording, choosing the reader by the file's suffix.
 
     Parameters
@@ -113,7 +116,7 @@ def load_recording(
 
     Returns
     -------
-    Recording
+    SeatSignals
 
     Raises
     ------
@@ -248,7 +251,7 @@ def _sample_rate(
 
 def load_csv(
     path: Path, column: str | None, base_column: str | None, fs: float | None
-) -> Recording:
+) -> SeatSignals:
     """Read a CSV recording (layout in the module docstring).
 
     Parameters and errors as in :func:`load_recording`.
@@ -269,7 +272,7 @@ def load_csv(
         base_column = DEFAULT_BASE_COLUMN
     fs_hz, t0_s = _sample_rate(path, header, rows, fs)
     current_name = next((name for name in CURRENT_COLUMNS if name in header), None)
-    return Recording(
+    return SeatSignals(
         path=str(path),
         fs_hz=fs_hz,
         t0_s=t0_s,
@@ -286,19 +289,21 @@ def load_csv(
     )
 
 
-#: Recording channel that says a tick had a new sample (1) or not (0, channels NaN).
+#: The daemon-recording channel that says a tick had a new sample (1) or not (0, channels NaN).
 FRESH_CHANNEL = "fresh"
 
 
-def load_h5(path: Path, column: str | None, base_column: str | None, fs: float | None) -> Recording:
-    """Read a daemon recording (HDF5, :mod:`seatctl.runtime.recorder`).
+def load_h5(
+    path: Path, column: str | None, base_column: str | None, fs: float | None
+) -> SeatSignals:
+    """Read a daemon recording (HDF5, :mod:`seatctl.io.format`).
 
     The rate is the recording's ``period_s``. Only ticks that received a fresh sample are
     used (``fresh`` = 1; the others carry NaN channels), exactly the samples the daemon
     computes its own end-of-run metrics from; ticks lost to dropped blocks or to a kill
     are simply absent. Parameters and errors as in :func:`load_recording`.
     """
-    from seatctl.runtime.recorder import read_recording
+    from seatctl.io.recording import read_recording
 
     rec = read_recording(path)
     names = tuple(rec.channels)
@@ -330,7 +335,7 @@ def load_h5(path: Path, column: str | None, base_column: str | None, fs: float |
         return np.ascontiguousarray(values)
 
     current_name = next((name for name in CURRENT_COLUMNS if name in names), None)
-    return Recording(
+    return SeatSignals(
         path=str(path),
         fs_hz=fs if fs is not None else fs_rec,
         t0_s=float(rec.time_s[keep][0]),
