@@ -75,6 +75,6 @@ def test_check_counts_runs_without_running(
 
 
 def test_example_spec_is_valid(capsys: pytest.CaptureFixture[str]) -> None:
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     assert main(["campaign", str(root / "configs" / "campaign-example.yaml"), "--check"]) == 0
     assert main(["tune", str(root / "configs" / "tune-example.yaml"), "--check"]) == 0

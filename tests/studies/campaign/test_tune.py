@@ -108,7 +108,7 @@ def test_tiny_tune_end_to_end(write_spec: Callable[..., Path], tmp_path: Path) -
 @pytest.mark.slow
 def test_example_tune_beats_the_default_gains_on_held_out_scenarios(tmp_path: Path) -> None:
     # Minutes on 2 cores; depends on the abcc law of the day, so it reports as it asserts.
-    spec = Path(__file__).resolve().parents[2] / "configs" / "tune-example.yaml"
+    spec = Path(__file__).resolve().parents[3] / "configs" / "tune-example.yaml"
     out = tmp_path / "tune"
     assert main(["tune", str(spec), "--out", str(out)]) == 0
     overall = json.loads((out / "tune.json").read_text())["heldout"]["overall"]
