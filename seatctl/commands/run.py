@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.options import add_case_options, case_overrides
 from seatctl.errors import UsageError
-from seatctl.keys import METRIC_KEYS
+from seatctl.metrics.keys import METRIC_KEYS
 
 if TYPE_CHECKING:
     from seatctl.config import Config
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     if config.backend.name == "sim" and config.runtime.pacing == "input":
         raise UsageError("the sim backend has no packets to pace on: use --pacing clock")
     if args.record is not None:
-        from seatctl.runtime.recorder import check_record_target
+        from seatctl.io.record_target import check_record_target
 
         check_record_target(args.record)  # exit 2 before anything is opened or energised
     status = start_status_line(config)

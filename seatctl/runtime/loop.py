@@ -1,7 +1,7 @@
 """The controller daemon: lifecycle and the 1 kHz loop (DESIGN.md 8).
 
 configure -> activate -> run -> deactivate -> close, as ros2_control's hardware
-lifecycle. Each tick is read -> :func:`seatctl.runtime.tick.control_tick` -> write; the
+lifecycle. Each tick is read -> :func:`seatctl.kernels.tick.control_tick` -> write; the
 safe stop (0 A, amplifier disabled) is done by the driver's own ``safe()`` in
 :meth:`ControlDaemon.deactivate`, which runs on a normal stop, a signal and any exception.
 """
@@ -23,8 +23,10 @@ from hal import Backend, SampleStatus, backend_class
 from hal.errors import HalConfigurationError, HalError
 from seatctl import __version__
 from seatctl.config import Config, evaluation_skip_s
-from seatctl.control.controller import Controller
-from seatctl.control.estimator import (
+from seatctl.errors import ConfigError
+from seatctl.io.channels import HEAD_CHANNELS, TAIL_CHANNELS, channel_offsets, daemon_channels
+from seatctl.kernels.control.controller import Controller
+from seatctl.kernels.control.estimator import (
     EST_QD,
     EST_X,
     EST_XD,
@@ -36,8 +38,15 @@ from seatctl.control.estimator import (
     new_estimator_state,
     offset_window_ticks,
 )
-from seatctl.control.params import RECORD_NAMES, RECORD_SIZE
-from seatctl.errors import ConfigError
+from seatctl.kernels.control.params import RECORD_NAMES
+from seatctl.kernels.tick import control_tick, restart_after_stall
+from seatctl.kernels.watchdog import (
+    is_latched,
+    new_watchdog_state,
+    total_trips,
+    trip_counts,
+    watchdog_params,
+)
 from seatctl.runtime.clock import Clock, MonotonicClock, VirtualClock
 from seatctl.runtime.log import get_logger
 from seatctl.runtime.metrics_buffer import MetricsBuffer
@@ -45,37 +54,17 @@ from seatctl.runtime.realtime import apply_realtime, frozen_gc
 from seatctl.runtime.scheduler import Scheduler
 from seatctl.runtime.sdnotify import SdNotifier
 from seatctl.runtime.stop_signals import StopFlag, stop_on_signals
-from seatctl.runtime.tick import control_tick, restart_after_stall
 from seatctl.runtime.timing import TimingStats
-from seatctl.runtime.watchdog import (
-    is_latched,
-    new_watchdog_state,
-    total_trips,
-    trip_counts,
-    watchdog_params,
-)
 
 #: Columns of a daemon recording, one row per tick.
-RECORD_CHANNELS: tuple[str, ...] = (
-    "t",
-    "seq",
-    "acc_seat",
-    "acc_base",
-    "rel_disp",
-    "i_meas",
-    "i_cmd",
-    *RECORD_NAMES,
-    "est_x",
-    "est_xd",
-    "est_zd",
-    "est_qd",
-    "wake_latency_s",
-    "compute_s",
-    "missed",
-    "fresh",
-    "latched",
+RECORD_CHANNELS: tuple[str, ...] = daemon_channels(RECORD_NAMES)
+_AT = channel_offsets(RECORD_CHANNELS)
+#: The row's columns the loop fills, by name; the controller's record is one slice.
+_T, _SEQ, _ACC_SEAT, _ACC_BASE, _REL_DISP, _I_MEAS, _I_CMD = (_AT[n] for n in HEAD_CHANNELS)
+_REC = slice(_AT[RECORD_NAMES[0]], _AT[RECORD_NAMES[-1]] + 1)
+(_EST_X, _EST_XD, _EST_ZD, _EST_QD, _WAKE, _COMPUTE, _MISSED, _FRESH, _LATCHED) = (
+    _AT[n] for n in TAIL_CHANNELS
 )
-_COL = {name: i for i, name in enumerate(RECORD_CHANNELS)}
 
 _AMPLIFIER_FAULT_BITS = int(SampleStatus.AMPLIFIER_THERMAL | SampleStatus.AMPLIFIER_FAULT)
 _SENSOR_FAULT_BIT = int(SampleStatus.SENSOR_FAULT)
@@ -497,24 +486,23 @@ class ControlDaemon:
             if fresh:
                 buffer.append(acc_seat, acc_base, rel_disp, current)
             if recorder is not None or telemetry is not None:
-                row[0] = tick * period_s
-                row[1] = sample.seq if sample is not None else -1
-                row[2] = acc_seat
-                row[3] = acc_base
-                row[4] = rel_disp
-                row[5] = sample.i_meas if sample is not None else nan
-                row[6] = current
-                row[7 : 7 + RECORD_SIZE] = rec
-                base = 7 + RECORD_SIZE
-                row[base] = est[EST_X]
-                row[base + 1] = est[EST_XD]
-                row[base + 2] = est[EST_ZD]
-                row[base + 3] = est[EST_QD]
-                row[base + 4] = wake_latency_s
-                row[base + 5] = compute_s
-                row[base + 6] = missed
-                row[base + 7] = 1.0 if fresh else 0.0
-                row[base + 8] = 1.0 if latched else 0.0
+                row[_T] = tick * period_s
+                row[_SEQ] = sample.seq if sample is not None else -1
+                row[_ACC_SEAT] = acc_seat
+                row[_ACC_BASE] = acc_base
+                row[_REL_DISP] = rel_disp
+                row[_I_MEAS] = sample.i_meas if sample is not None else nan
+                row[_I_CMD] = current
+                row[_REC] = rec
+                row[_EST_X] = est[EST_X]
+                row[_EST_XD] = est[EST_XD]
+                row[_EST_ZD] = est[EST_ZD]
+                row[_EST_QD] = est[EST_QD]
+                row[_WAKE] = wake_latency_s
+                row[_COMPUTE] = compute_s
+                row[_MISSED] = missed
+                row[_FRESH] = 1.0 if fresh else 0.0
+                row[_LATCHED] = 1.0 if latched else 0.0
                 if recorder is not None:
                     recorder.append(row)
                 if telemetry is not None:

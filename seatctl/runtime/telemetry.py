@@ -31,16 +31,16 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from seatctl.io.format import row_dtype
+from seatctl.kernels.watchdog import REASON_NAMES, STATE_SIZE
 from seatctl.runtime.child_process import start_helper
 from seatctl.runtime.recorder_ring import (
     ERROR_BYTES,
     ERROR_TEXT_BYTES,
     FAILED,
     PUBLISHED,
-    TICK_FIELD,
     Ring,
 )
-from seatctl.runtime.watchdog import REASON_NAMES, STATE_SIZE
 
 __all__ = [
     "COUNTERS_BYTES",
@@ -58,7 +58,7 @@ STOPPED = FAILED
 #: Header words of the counters' text: its length, and its sequence (odd while written).
 COUNTERS_BYTES = ERROR_BYTES
 COUNTERS_SEQ = 6
-#: Names of the watchdog state vector's entries (``seatctl.runtime.watchdog`` layout).
+#: Names of the watchdog state vector's entries (``seatctl.kernels.watchdog`` layout).
 WATCHDOG_COLUMNS: tuple[str, ...] = (
     "wd_sample_age",
     "wd_clean",
@@ -77,7 +77,7 @@ SOCKET_NAME = "telemetry.sock"
 
 def telemetry_dtype(channels: Sequence[str]) -> np.dtype[np.void]:
     """Row type of the ring: ``tick`` (int64) then one float64 per channel."""
-    return np.dtype([(TICK_FIELD, "<i8")] + [(name, "<f8") for name in channels])
+    return row_dtype(channels)
 
 
 def default_socket_path() -> Path:

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from aiohttp import WSMsgType, web
 
-from seatctl.runtime.watchdog import REASON_NAMES
+from seatctl.kernels.watchdog import REASON_NAMES
 from seatctl.scope.figures import WINDOW_S, LiveFigures
 from seatctl.scope.passive_model import on_grid, passive_transmissibility
 from seatctl.scope.telemetry_client import Subscription, subscribe
@@ -172,7 +172,7 @@ class RecordingSource:
     """A recording as frames: the 10 s window that ends at a chosen time."""
 
     def __init__(self, path: Path) -> None:
-        from seatctl.runtime.recording import read_recording
+        from seatctl.io.recording import read_recording
 
         recording = read_recording(path)
         names = list(recording.channels)
