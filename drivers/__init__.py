@@ -1,1 +1,1 @@
-"""Implementations of the HAL contract: sim, speedgoat (UDP), can, opa549, serial."""
+"""Implementations of the HAL contract: sim, udp (a Speedgoat target), can, opa549, serial."""

@@ -1,7 +1,7 @@
 """The shared secret of an authenticated link, read from a key file the service owns.
 
 A :class:`LinkKey` computes the truncated HMAC-SHA256 tag that authenticates a datagram
-(:mod:`drivers.speedgoat_protocol` says where it goes on the wire). The key only ever
+(:mod:`drivers.udp_protocol` says where it goes on the wire). The key only ever
 comes from a file (:func:`load_key_file`): a config holds its path, never the key, so a
 config can be shared, recorded and printed without giving the link away.
 

@@ -15,7 +15,7 @@ from hal.errors import HalConfigurationError
 #: name -> (module, class) of the backends that ship with seatctl.
 BUILTIN_BACKENDS: dict[str, tuple[str, str]] = {
     "sim": ("drivers.sim", "SimBackend"),
-    "udp": ("drivers.speedgoat", "SpeedgoatBackend"),
+    "udp": ("drivers.udp", "UdpBackend"),
     "can": ("drivers.can", "CanBackend"),
     "serial": ("drivers.serial_board", "SerialBackend"),
 }

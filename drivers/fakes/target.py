@@ -29,8 +29,8 @@ from drivers.fakes.pacer import Pacer
 from drivers.link_key import LinkKey
 from drivers.opa549 import OPA549
 from drivers.sequence import SequenceTracker, Verdict
-from drivers.speedgoat import Address, resolve_ipv4, seq32_step
-from drivers.speedgoat_protocol import (
+from drivers.udp import Address, resolve_ipv4, seq32_step
+from drivers.udp_protocol import (
     CommandPacket,
     Reject,
     SensorPacket,

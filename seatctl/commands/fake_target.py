@@ -19,7 +19,7 @@ from typing import IO, Any, cast
 
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
 from drivers.fakes.target import FakeTarget
-from drivers.speedgoat import link_key_from_config, parse_address
+from drivers.udp import link_key_from_config, parse_address
 from hal import HalError
 from seatctl.commands.common import add_config_options, config_from_args
 from seatctl.commands.status_file import StatusStream, open_status_file

@@ -22,7 +22,7 @@ from seatctl_children import REPO, Daemon, child_env, free_udp_port, warm_kernel
 
 from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
-from drivers.speedgoat_protocol import SensorPacket, pack_sensor
+from drivers.udp_protocol import SensorPacket, pack_sensor
 from seatctl.config import load_config
 
 FORGED_AHEAD = 2_000_000_000

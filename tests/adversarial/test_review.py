@@ -23,7 +23,7 @@ from test_udp_forgery import (
 )
 
 from drivers.sequence import RESYNC_RUN
-from drivers.speedgoat_protocol import SensorPacket, pack_sensor
+from drivers.udp_protocol import SensorPacket, pack_sensor
 
 
 def test_a_burst_of_forged_consecutive_datagrams_neither_silences_the_stream_nor_moves_the_counters(

@@ -36,7 +36,7 @@ from seatctl_children import free_udp_port
 from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
 from drivers.link_key import LinkKey, load_key_file
-from drivers.speedgoat_protocol import SensorPacket, pack_sensor
+from drivers.udp_protocol import SensorPacket, pack_sensor
 from seatctl.config import load_config
 from seatctl.runtime.recorder import read_recording
 

@@ -20,7 +20,7 @@ from drivers.fakes.far_end import EventLog, FarEnd
 from drivers.fakes.serial_board import FakeSerialBoard
 from drivers.fakes.target import FakeTarget
 from drivers.serial_board import SerialBackend
-from drivers.speedgoat import SpeedgoatBackend
+from drivers.udp import UdpBackend
 from hal import Backend
 from seatctl.config import Config, load_config
 
@@ -82,7 +82,7 @@ def running_link(kind: str, *overrides: str, channel: str = "drv-test") -> Itera
         config = rig_config(*base, f"backend.udp.bind=127.0.0.1:{host_port}",
                             f"backend.udp.peer=127.0.0.1:{target_port}")  # fmt: skip
         fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port), log)
-        backend = SpeedgoatBackend.from_config(config)
+        backend = UdpBackend.from_config(config)
     elif kind == "can":
         config = rig_config(*base, "backend.can.interface=virtual",
                             f"backend.can.channel={channel}")  # fmt: skip

@@ -129,7 +129,7 @@ class _LockstepPort:
 def test_lockstep_loop_over_udp_reproduces_the_virtual_clock_simulation() -> None:
     from drivers.fakes.far_end import EventLog
     from drivers.fakes.target import FakeTarget
-    from drivers.speedgoat import SpeedgoatBackend
+    from drivers.udp import UdpBackend
     from seatctl.config import load_config
     from seatctl.runtime.loop import run_daemon
 
@@ -141,7 +141,7 @@ def test_lockstep_loop_over_udp_reproduces_the_virtual_clock_simulation() -> Non
     fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port),
                       EventLog(keep=False))  # fmt: skip
     fake.open()
-    backend = SpeedgoatBackend.from_config(config)
+    backend = UdpBackend.from_config(config)
     backend._sensors = _LockstepPort(backend.udp_sensors, fake)  # type: ignore[assignment]
     try:
         udp = run_daemon(config, duration_s=10.0, backend=backend, handle_signals=False)

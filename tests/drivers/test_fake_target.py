@@ -15,7 +15,7 @@ from drivers_support import free_udp_port, rig_config
 from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
 from drivers.link_key import LinkKey
-from drivers.speedgoat_protocol import (
+from drivers.udp_protocol import (
     FLAG_AMPLIFIER_ENABLE,
     CommandPacket,
     SensorPacket,

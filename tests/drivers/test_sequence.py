@@ -17,8 +17,8 @@ from drivers.sequence import (
     SequenceTracker,
     Verdict,
 )
-from drivers.speedgoat import seq32_step
-from drivers.speedgoat_protocol import Reject
+from drivers.udp import seq32_step
+from drivers.udp_protocol import Reject
 
 U32 = 2**32
 #: Frames 1 ms apart: far inside the resync silence.

@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers.link_key import LinkKey
-from drivers.speedgoat_protocol import (
+from drivers.udp_protocol import (
     AUTH_PACKET_SIZE,
     PACKET_SIZE,
     CommandPacket,

@@ -1,4 +1,4 @@
-"""Speedgoat UDP packets: the byte layout of DESIGN.md 10, packed and parsed.
+"""UDP packets to and from a Speedgoat target: the byte layout of DESIGN.md 10, packed and parsed.
 
 Both datagrams are 40 bytes, little-endian, no padding (Simulink Real-Time Byte Packing
 with alignment 1), and end in a CRC-32 (zlib) over the 36 bytes before it.
@@ -71,7 +71,7 @@ had not arrived, so the target's heartbeat takes the coil to 0 A when only bad p
 come.
 
 Everything here is a pure function of its arguments, so the host driver
-(:mod:`drivers.speedgoat`) and the fake target (:mod:`drivers.fakes.target`) share one
+(:mod:`drivers.udp`) and the fake target (:mod:`drivers.fakes.target`) share one
 definition of the wire format. Decoding never raises on bad input: it returns a
 :class:`Reject` reason, because a malformed datagram is an expected event on a rig
 network, not an exceptional one, and the receive loop must not pay for a ``try``.

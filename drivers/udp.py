@@ -1,8 +1,8 @@
-"""The Speedgoat UDP link (DESIGN.md 10, ``udp``): sensor packets in, command packets out.
+"""The UDP link to a Speedgoat target (DESIGN.md 10, ``udp``): sensors in, commands out.
 
 The daemon binds ``backend.udp.bind`` and hears only ``backend.udp.peer``; every other
-datagram is dropped and counted by reason (:class:`drivers.speedgoat_protocol.Reject`).
-The wire format lives in :mod:`drivers.speedgoat_protocol`, shared with the fake target.
+datagram is dropped and counted by reason (:class:`drivers.udp_protocol.Reject`).
+The wire format lives in :mod:`drivers.udp_protocol`, shared with the fake target.
 With ``backend.udp.auth_key_file`` set, both directions carry an HMAC tag and a packet
 without the right one is refused (``reject_auth``); the protocol module's docstring says
 what that protects against and what it does not.
@@ -54,7 +54,7 @@ from drivers.link_key import LinkKey, load_key_file
 from drivers.opa549 import OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
 from drivers.sequence import SequenceTracker, Verdict
-from drivers.speedgoat_protocol import (
+from drivers.udp_protocol import (
     FLAG_AMPLIFIER_ENABLE,
     FLAG_HOST_SAFE,
     CommandPacket,
@@ -67,7 +67,7 @@ from drivers.speedgoat_protocol import (
 from hal import HalConfigurationError, HalConnectionError, Sample, SensorPort
 from seatctl.config import I_MAX_HARD_LIMIT_A
 
-_log = structlog.get_logger("drivers.speedgoat")
+_log = structlog.get_logger("drivers.udp")
 
 #: Input pacing: queued samples beyond this many are dropped (oldest first) to catch up.
 MAX_BACKLOG = 3
@@ -143,7 +143,7 @@ COUNTER_KEYS = (
 class UdpSensorPort(SensorPort):
     """Sensor packets from the target, validated; the newest valid one per read."""
 
-    def __init__(self, backend: SpeedgoatBackend) -> None:
+    def __init__(self, backend: UdpBackend) -> None:
         self._backend = backend
         self.sequence = SequenceTracker(seq32_step)
         self._pending: deque[SensorPacket] = deque()
@@ -238,7 +238,7 @@ class UdpCommandLink:
     travels alongside for the target's logs and plausibility checks.
     """
 
-    def __init__(self, backend: SpeedgoatBackend) -> None:
+    def __init__(self, backend: UdpBackend) -> None:
         self._backend = backend
         self.seq = 0
         self.last_packet: CommandPacket | None = None
@@ -289,7 +289,7 @@ class UdpCommandLink:
         return True
 
 
-class SpeedgoatBackend(LinkBackend[socket.socket]):
+class UdpBackend(LinkBackend[socket.socket]):
     """The ``udp`` backend: a Speedgoat (or the fake target) over UDP.
 
     Parameters
