@@ -1,5 +1,5 @@
 # seatctl with the amplifier board on CAN (DESIGN.md 10, `can`).
-# Messages: configs/seatctl.dbc (setpoint 0x100 host->board, status 0x101 and sensors 0x102
+# Messages: drivers/seatctl.dbc (setpoint 0x100 host->board, status 0x101 and sensors 0x102
 # board->host, all every 1 ms: about 41 % of a 1 Mbit/s bus).
 # Keys not set here take the schema defaults (the paper's seat, ABC-C, watchdog limits).
 #
@@ -13,7 +13,7 @@ backend:
     interface: socketcan       # python-can interface: socketcan on the rig, virtual in tests
     channel: can0              # `ip link set can0 up type can bitrate 1000000` first
     bitrate: 1000000           # 1 Mbit/s: the three 1 kHz frames need ~405 kbit/s
-    dbc: ""                    # empty = the packaged configs/seatctl.dbc
+    dbc: ""                    # empty = the packaged drivers/seatctl.dbc
     send_timeout_s: 0.001      # a setpoint that cannot leave within a tick faults the link
   amplifier:                   # OPA549 stage behind the board's DAC (AmpVolts)
     transconductance_a_v: 0.5  # A per input volt (sense resistor and gain of the stage), <= 2

@@ -2,7 +2,7 @@
 
 The host sends ``SEAT_SETPOINT`` on every write (the board's heartbeat: it drops to 0 A
 when setpoints stop for 50 ms); the board answers with ``SEAT_BOARD_STATUS`` and
-``SEAT_SENSORS`` every tick (:mod:`drivers.can_protocol`, ``configs/seatctl.dbc``).
+``SEAT_SENSORS`` every tick (:mod:`drivers.can_protocol`, ``drivers/seatctl.dbc``).
 
 Faults and what they do (each counted in :meth:`CanBackend.counters`, logged on its first
 occurrence and then every ``_LOG_EVERY`` th):
@@ -45,14 +45,21 @@ from drivers.can_protocol import (
     BoardCodec,
     SensorFrame,
     Setpoint,
-    seq16_step,
 )
+from drivers.can_settings import CAN_SETTINGS, CanSettings
 from drivers.link_backend import LinkBackend
 from drivers.opa549 import OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
-from drivers.sequence import SequenceTracker
-from hal import HalConfigurationError, HalConnectionError, Sample, SampleStatus, SensorPort
-from seatctl.config import I_MAX_HARD_LIMIT_A, CanConfig
+from drivers.sequence import SequenceTracker, seq16_step
+from hal import (
+    BackendContext,
+    HalConfigurationError,
+    HalConnectionError,
+    Sample,
+    SampleStatus,
+    SensorPort,
+)
+from hal.limits import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.can")
 
@@ -237,8 +244,9 @@ class CanBackend(LinkBackend[can.BusABC]):
     """
 
     name = "can"
+    settings = CAN_SETTINGS
 
-    def __init__(self, can_config: CanConfig, pacing: str, amplifier: OPA549,
+    def __init__(self, can_config: CanSettings, pacing: str, amplifier: OPA549,
                  i_max_a: float = I_MAX_HARD_LIMIT_A) -> None:  # fmt: skip
         super().__init__(pacing, COUNTER_KEYS)
         self.config = can_config
@@ -256,11 +264,11 @@ class CanBackend(LinkBackend[can.BusABC]):
         self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
 
     @classmethod
-    def from_config(cls, config: Any, **options: Any) -> Self:
-        """Build from ``backend.can``, ``runtime.pacing`` (``pacing=`` overrides it),
-        ``backend.amplifier`` and ``watchdog.i_max_a``."""
-        cfg = cls.seatctl_config(config)
-        return cls(cfg.backend.can, **cls.amplifier_options(cfg, options))
+    def from_context(cls, context: BackendContext, **options: Any) -> Self:
+        """Build from ``backend.can``, the host's pacing (``pacing=`` overrides it),
+        ``backend.amplifier`` and the host's current limit."""
+        can_settings = context.section("can", CanSettings)
+        return cls(can_settings, **cls.amplifier_options(context, options))
 
     @property
     def sensors(self) -> CanSensorPort:

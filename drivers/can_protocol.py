@@ -1,4 +1,4 @@
-"""The amplifier board's CAN messages, as described by ``configs/seatctl.dbc``.
+"""The amplifier board's CAN messages, as described by ``drivers/seatctl.dbc``.
 
 Three messages, all 8 bytes, standard identifiers, encoded and decoded with cantools so
 that the DBC file is the single definition a CAN tool, the board firmware and this code
@@ -30,7 +30,6 @@ import cantools
 from cantools.database.can import Database, Message
 
 from hal import HalConfigurationError
-from seatctl.config import packaged_file
 
 SETPOINT = "SEAT_SETPOINT"
 BOARD_STATUS = "SEAT_BOARD_STATUS"
@@ -44,7 +43,8 @@ FAULT_SENSOR = 1 << 2
 #: SocketCAN error-frame class bit for bus-off (linux/can/error.h, CAN_ERR_BUSOFF).
 CAN_ERR_BUSOFF = 0x40
 
-DEFAULT_DBC = "seatctl.dbc"
+#: The board's DBC file, shipped beside this module.
+DEFAULT_DBC = Path(__file__).resolve().parent / "seatctl.dbc"
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,12 +80,6 @@ class SensorFrame:
     seq: int
 
 
-def seq16_step(seq: int, last: int) -> int:
-    """How far 16-bit ``seq`` is ahead of ``last`` (0 or negative: not advancing)."""
-    diff = (seq - last) & 0xFFFF
-    return diff if diff < 0x8000 else diff - 0x10000
-
-
 def _decode(message: Message, data: bytes) -> Mapping[str, float]:
     # decode_choices=False: every signal comes back as a number, never a named value.
     return cast(Mapping[str, float], message.decode(data, decode_choices=False))
@@ -97,7 +91,7 @@ class BoardCodec:
     Parameters
     ----------
     dbc
-        Path of the DBC file; empty or None loads the packaged ``configs/seatctl.dbc``.
+        Path of the DBC file; empty or None loads the packaged ``drivers/seatctl.dbc``.
 
     Raises
     ------
@@ -106,7 +100,7 @@ class BoardCodec:
     """
 
     def __init__(self, dbc: str | Path | None = None) -> None:
-        path = Path(dbc) if dbc else packaged_file(DEFAULT_DBC)
+        path = Path(dbc) if dbc else DEFAULT_DBC
         try:
             db = cantools.database.load_file(str(path))
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:

@@ -11,10 +11,9 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any, Generic, TypedDict, TypeVar
 
-from drivers.opa549 import OPA549, AmplifierPort
+from drivers.opa549 import OPA549, AmplifierPort, AmplifierSettings
 from drivers.pacing import check_pacing
-from hal import Backend, HalConfigurationError, HalConnectionError
-from seatctl.config import Config
+from hal import Backend, BackendContext, HalConnectionError
 
 T = TypeVar("T")
 
@@ -47,27 +46,15 @@ class LinkBackend(Backend, Generic[T]):
         self.trips = 0
         self._transport: T | None = None
 
-    @classmethod
-    def seatctl_config(cls, config: Any) -> Config:
-        """``config`` itself when it is a seatctl :class:`Config`.
-
-        Raises
-        ------
-        HalConfigurationError
-            Otherwise.
-        """
-        if not isinstance(config, Config):
-            raise HalConfigurationError(f"the {cls.name} backend needs a seatctl Config")
-        return config
-
     @staticmethod
-    def amplifier_options(config: Config, options: Mapping[str, Any]) -> AmplifierOptions:
-        """``runtime.pacing`` (``pacing=`` in ``options`` overrides it),
-        ``backend.amplifier`` and ``watchdog.i_max_a``."""
+    def amplifier_options(context: BackendContext, options: Mapping[str, Any]) -> AmplifierOptions:
+        """The host's pacing (``pacing=`` in ``options`` overrides it), the
+        ``backend.amplifier`` section and the host's current limit."""
+        i_max_a = context.limits.i_max_a
         return AmplifierOptions(
-            pacing=str(options.get("pacing", config.runtime.pacing)),
-            amplifier=OPA549(config.backend.amplifier, config.watchdog.i_max_a),
-            i_max_a=config.watchdog.i_max_a,
+            pacing=str(options.get("pacing", context.pacing)),
+            amplifier=OPA549(context.section("amplifier", AmplifierSettings), i_max_a),
+            i_max_a=i_max_a,
         )
 
     @property

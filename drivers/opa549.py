@@ -12,7 +12,7 @@ serial DAC board's frame), the same rules apply, so they live here once:
   voltages that make a current in [0, ``i_max_a``] and that the far end's DAC
   (``v_min`` .. ``v_max``) can put out; a configuration for which that window does not
   hold 0 A exactly, or cannot reach ``i_max_a``, is refused (:func:`check_stage`, run at
-  config load);
+  config load through :meth:`AmplifierSettings.check_host`);
 - E/S follows :meth:`AmplifierPort.enable` / :meth:`AmplifierPort.safe`, and is low while
   the host's watchdog holds the safe state (:attr:`AmplifierPort.host_safe`);
 - a thermal flag read back forces 0 A and E/S low on the very next write, is reported
@@ -44,8 +44,8 @@ from typing import Protocol
 import structlog
 
 from hal import AmplifierStatus, CurrentPort, HalError, SampleStatus
-from seatctl.config import I_MAX_HARD_LIMIT_A, AmplifierConfig
-from seatctl.errors import ConfigError
+from hal.limits import I_MAX_HARD_LIMIT_A
+from hal.settings import HostLimits, SettingsError, setting, settings_section
 
 # structlog directly, not seatctl.runtime.log: drivers sit below the runtime; the process
 # that loads them has configured structlog (JSON lines or console) before opening a backend.
@@ -53,15 +53,69 @@ _log = structlog.get_logger("drivers.opa549")
 
 #: How far short of ``i_max_a`` the DAC's top may fall [A]. (0 A itself is exact here: its
 #: voltage must be one the DAC can give; the links' 1 mV steps add at most 1 mA, see
-#: ``seatctl.config.TRANSCONDUCTANCE_MAX_A_V``.)
+#: :data:`TRANSCONDUCTANCE_MAX_A_V`.)
 CURRENT_TOLERANCE_A = 1e-3
+
+#: Largest stage transconductance [A/V]: the links carry the input voltage in 1 mV steps,
+#: and half a step must move the coil current by at most 1 mA.
+TRANSCONDUCTANCE_MAX_A_V = 2.0
+#: The OPA549's supply is at most +/-30 V; no input voltage beyond it means anything.
+AMPLIFIER_VOLTS_LIMIT_V = 30.0
 
 #: Sample-status bits of a far end whose amplifier is not driving current: E/S low there,
 #: or holding 0 A after its heartbeat timed out (the UDP and serial status words).
 FAR_END_OFF_BITS = int(SampleStatus.AMPLIFIER_DISABLED | SampleStatus.FAR_END_SAFE)
 
 
-def check_stage(config: AmplifierConfig, i_max_a: float, prefix: str = "backend.amplifier") -> None:
+@settings_section
+class AmplifierSettings:
+    """``backend.amplifier``: the OPA549 stage behind the far end's DAC (DESIGN.md 10).
+
+    Every link backend reads it. At load, :meth:`check_host` refuses a stage whose
+    voltages could leave [0, ``watchdog.i_max_a``] (:func:`check_stage`).
+    """
+
+    transconductance_a_v: float = setting(
+        0.5, lo=0.01, hi=TRANSCONDUCTANCE_MAX_A_V, doc="amps per input volt of the stage"
+    )
+    offset_v: float = setting(
+        0.0,
+        lo=-AMPLIFIER_VOLTS_LIMIT_V,
+        hi=AMPLIFIER_VOLTS_LIMIT_V,
+        doc="input volts at 0 A; within v_min..v_max",
+    )
+    v_min: float = setting(
+        -10.0,
+        lo=-AMPLIFIER_VOLTS_LIMIT_V,
+        hi=AMPLIFIER_VOLTS_LIMIT_V,
+        doc="lowest voltage the far end's DAC can put on the amplifier input",
+    )
+    v_max: float = setting(
+        10.0,
+        lo=-AMPLIFIER_VOLTS_LIMIT_V,
+        hi=AMPLIFIER_VOLTS_LIMIT_V,
+        doc="highest voltage the far end's DAC can put on the amplifier input",
+    )
+    status_timeout_s: float = setting(
+        0.010,
+        lo=0.002,
+        hi=0.05,
+        doc="oldest far-end status accepted, and longest the far end may take to confirm E/S",
+    )
+
+    def validate(self, prefix: str) -> None:
+        """Refuse an empty DAC range."""
+        if not self.v_min < self.v_max:
+            raise SettingsError(f"{prefix}.v_min", "must be below v_max", f"< {self.v_max}")
+
+    def check_host(self, prefix: str, limits: HostLimits) -> None:
+        """Refuse a stage that cannot hold 0 A or reach the host's current limit."""
+        check_stage(self, limits.i_max_a, prefix)
+
+
+def check_stage(
+    config: AmplifierSettings, i_max_a: float, prefix: str = "backend.amplifier"
+) -> None:
     """Refuse an amplifier stage whose emitted voltages could leave [0, ``i_max_a``].
 
     The 0 A voltage (``offset_v``) must be one the far end's DAC can put out, and the DAC's
@@ -80,7 +134,7 @@ def check_stage(config: AmplifierConfig, i_max_a: float, prefix: str = "backend.
 
     Raises
     ------
-    ConfigError
+    SettingsError
         Naming the key, the range the keys give and the current it makes.
     """
     g, offset = config.transconductance_a_v, config.offset_v
@@ -88,10 +142,10 @@ def check_stage(config: AmplifierConfig, i_max_a: float, prefix: str = "backend.
     limit = min(i_max_a, I_MAX_HARD_LIMIT_A)
     dac = f"v_min..v_max = {v_min:g}..{v_max:g} V"
     if not v_min < v_max:
-        raise ConfigError(f"{prefix}.v_min", f"the DAC range {dac} is empty", f"< {v_max:g}")
+        raise SettingsError(f"{prefix}.v_min", f"the DAC range {dac} is empty", f"< {v_max:g}")
     if not v_min <= offset <= v_max:
         nearest = min(max(offset, v_min), v_max)
-        raise ConfigError(
+        raise SettingsError(
             f"{prefix}.offset_v",
             f"0 A needs {offset:g} V on the amplifier input, outside the DAC's {dac}: the "
             f"nearest voltage it can give, {nearest:g} V, makes "
@@ -100,7 +154,7 @@ def check_stage(config: AmplifierConfig, i_max_a: float, prefix: str = "backend.
         )
     top_a = g * (v_max - offset)
     if top_a < limit - CURRENT_TOLERANCE_A:
-        raise ConfigError(
+        raise SettingsError(
             f"{prefix}.v_max",
             f"the DAC's top, {v_max:g} V, makes only {top_a:.4g} A with transconductance_a_v "
             f"= {g:g} A/V and offset_v = {offset:g} V, below watchdog.i_max_a = {limit:g} A",
@@ -109,7 +163,7 @@ def check_stage(config: AmplifierConfig, i_max_a: float, prefix: str = "backend.
     amp = OPA549(config, i_max_a, check=False)
     lo_a, hi_a = amp.current_range_a()
     if not (lo_a == 0.0 and 0.0 <= hi_a <= limit):  # pragma: no cover - the window's own proof
-        raise ConfigError(
+        raise SettingsError(
             prefix, f"the emitted voltages make {lo_a:.4g}..{hi_a:.4g} A", f"0..{limit:g} A"
         )
 
@@ -130,12 +184,12 @@ class OPA549:
 
     Raises
     ------
-    ConfigError
+    SettingsError
         From :func:`check_stage`.
     """
 
     def __init__(
-        self, config: AmplifierConfig, i_max_a: float = I_MAX_HARD_LIMIT_A, check: bool = True
+        self, config: AmplifierSettings, i_max_a: float = I_MAX_HARD_LIMIT_A, check: bool = True
     ) -> None:
         if check:
             check_stage(config, i_max_a)

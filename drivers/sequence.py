@@ -73,7 +73,7 @@ class SequenceTracker:
     step
         Signed distance of ``seq`` ahead of ``last`` on the wire's counter (serial-number
         arithmetic; 0 or negative when it does not advance), for instance
-        :func:`drivers.can_protocol.seq16_step`.
+        :func:`seq16_step`.
     resync_after_s
         Silence [s] after which a run of consecutive frames is accepted afresh.
     max_advance
@@ -175,3 +175,9 @@ class SequenceTracker:
         self.extended += step
         self._run_last = None
         self._run_length = 0
+
+
+def seq16_step(seq: int, last: int) -> int:
+    """How far 16-bit ``seq`` is ahead of ``last`` (0 or negative: not advancing)."""
+    diff = (seq - last) & 0xFFFF
+    return diff if diff < 0x8000 else diff - 0x10000

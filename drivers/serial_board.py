@@ -29,11 +29,10 @@ from typing import Any, Self
 import serial
 import structlog
 
-from drivers.can_protocol import seq16_step
 from drivers.link_backend import LinkBackend
 from drivers.opa549 import OPA549, AmplifierPort
 from drivers.sensor_frame import to_sample
-from drivers.sequence import SequenceTracker
+from drivers.sequence import SequenceTracker, seq16_step
 from drivers.serial_protocol import (
     FLAG_ENABLE,
     FLAG_HOST_SAFE,
@@ -43,8 +42,9 @@ from drivers.serial_protocol import (
     SetpointFrame,
     pack_setpoint,
 )
-from hal import HalConnectionError, Sample, SensorPort
-from seatctl.config import I_MAX_HARD_LIMIT_A
+from drivers.serial_settings import SERIAL_SETTINGS, SerialSettings
+from hal import BackendContext, HalConnectionError, Sample, SensorPort
+from hal.limits import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.serial_board")
 
@@ -186,6 +186,7 @@ class SerialBackend(LinkBackend[serial.Serial]):
     """
 
     name = "serial"
+    settings = SERIAL_SETTINGS
 
     def __init__(self, port_name: str, baudrate: int, pacing: str, amplifier: OPA549,
                  i_max_a: float = I_MAX_HARD_LIMIT_A) -> None:  # fmt: skip
@@ -197,13 +198,12 @@ class SerialBackend(LinkBackend[serial.Serial]):
         self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
 
     @classmethod
-    def from_config(cls, config: Any, **options: Any) -> Self:
-        """Build from ``backend.serial``, ``runtime.pacing`` (``pacing=`` overrides it),
-        ``backend.amplifier`` and ``watchdog.i_max_a``."""
-        cfg = cls.seatctl_config(config)
-        serial_config = cfg.backend.serial
-        return cls(serial_config.port, serial_config.baudrate,
-                   **cls.amplifier_options(cfg, options))  # fmt: skip
+    def from_context(cls, context: BackendContext, **options: Any) -> Self:
+        """Build from ``backend.serial``, the host's pacing (``pacing=`` overrides it),
+        ``backend.amplifier`` and the host's current limit."""
+        serial_settings = context.section("serial", SerialSettings)
+        return cls(serial_settings.port, serial_settings.baudrate,
+                   **cls.amplifier_options(context, options))  # fmt: skip
 
     @property
     def sensors(self) -> SerialSensorPort:

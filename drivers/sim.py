@@ -2,9 +2,10 @@
 
 One tick per command: :meth:`SimSensorPort.read` measures the plant as it is now, and
 :meth:`SimCurrentPort.write` applies the current for one tick and advances the plant.
-The first ``estimator.offset_window_s`` of ticks are the activation window: the seat is
-at rest and the platform has not started, exactly as in :mod:`seatctl.simulation`, so a
-virtual-clock ``seatctl run`` reproduces ``seatctl simulate`` sample for sample.
+The seat model's first ``rest_ticks`` (the host's offset window) are the activation
+window: the seat is at rest and the platform has not started, exactly as in the
+application's simulator, so a virtual-clock ``seatctl run`` reproduces ``seatctl
+simulate`` sample for sample.
 
 The fakes of the hardware far ends (:mod:`drivers.fakes`) run this same seat.
 
@@ -24,19 +25,21 @@ from typing import IO, Any, Self
 
 import numpy as np
 
-from hal import AmplifierStatus, Backend, CurrentPort, Sample, SampleStatus, SensorPort
-from seatctl.config import Config
-from seatctl.control.estimator import offset_window_ticks
-from seatctl.excitation import BaseMotion, make_excitation
-from seatctl.model.plant import (
-    IA,
-    Q,
-    command_history_size,
-    plant_params,
-    plant_step,
-    seat_acceleration,
+from hal import (
+    AmplifierStatus,
+    Backend,
+    BackendContext,
+    CurrentPort,
+    Sample,
+    SampleStatus,
+    SeatModel,
+    SensorPort,
 )
-from seatctl.model.sensors import NoiseStream, measure, noise_seed, sensor_params
+
+# The one dependency of drivers on the application: the plant kernels the simulated seat
+# steps (the same code the simulator runs). Their parameters arrive in the SeatModel.
+from seatctl.model.plant import IA, Q, command_history_size, plant_step, seat_acceleration
+from seatctl.model.sensors import NoiseStream, measure
 
 _NOISE_BLOCK = 4096
 
@@ -49,13 +52,16 @@ class SimulatedSeat:
 
     Parameters
     ----------
-    config
-        Resolved configuration (plant, sensors, excitation, runtime period).
+    model
+        The application's model of the seat: plant and sensor parameters, noise seed,
+        base motion and activation ticks.
+    period_s
+        Control period [s].
     motion
-        Base motion; generated from ``config.excitation`` when omitted.
+        Base motion instead of ``model.motion`` (``motion.zdd`` per tick).
     rest_ticks
-        Activation ticks at rest before the platform starts; defaults to the estimator's
-        offset window.
+        Activation ticks at rest before the platform starts instead of
+        ``model.rest_ticks``.
     repeat
         Play the excitation again from the start when it ends (a service runs forever);
         otherwise the platform holds still after it.
@@ -63,26 +69,22 @@ class SimulatedSeat:
 
     def __init__(
         self,
-        config: Config,
-        motion: BaseMotion | None = None,
+        model: SeatModel,
+        period_s: float,
+        motion: Any = None,
         rest_ticks: int | None = None,
         repeat: bool = True,
     ) -> None:
-        period_s = config.runtime.period_s
         self.period_s = period_s
-        self.motion = motion if motion is not None else make_excitation(config.excitation, period_s)
+        self.motion = motion if motion is not None else model.motion
         self._zdd = np.ascontiguousarray(self.motion.zdd)
         self._n_motion = len(self._zdd) - 1
-        self._params = plant_params(config.plant, period_s)
-        self._sensor_params = sensor_params(config.sensors)
-        self._noise = NoiseStream(noise_seed(config))
+        self._params = model.plant
+        self._sensor_params = model.sensors
+        self._noise = NoiseStream(model.noise_seed)
         self._noise_block = np.zeros((0, 3))
         self._noise_pos = 0
-        self.rest_ticks = (
-            rest_ticks
-            if rest_ticks is not None
-            else offset_window_ticks(config.estimator, period_s)
-        )
+        self.rest_ticks = rest_ticks if rest_ticks is not None else model.rest_ticks
         self.repeat = repeat
         self.state = np.zeros(3)
         self.history = np.zeros(command_history_size(self._params))
@@ -245,6 +247,7 @@ class SimBackend(Backend):
     """The ``sim`` backend: the simulated seat behind the HAL ports."""
 
     name = "sim"
+    simulates_seat = True
 
     def __init__(self, seat: SimulatedSeat) -> None:
         self.seat = seat
@@ -253,13 +256,15 @@ class SimBackend(Backend):
         self.is_open = False
 
     @classmethod
-    def from_config(cls, config: Any, **options: Any) -> Self:
-        """Build from a :class:`seatctl.config.Config`; ``motion``/``repeat`` optional."""
-        if not isinstance(config, Config):
-            raise TypeError("the sim backend needs a seatctl Config")
+    def from_context(cls, context: BackendContext, **options: Any) -> Self:
+        """Build from the context's seat model and period; ``motion`` (a base motion
+        instead of the model's) and ``repeat`` optional."""
         return cls(
             SimulatedSeat(
-                config, motion=options.get("motion"), repeat=bool(options.get("repeat", True))
+                context.seat_model(),
+                context.limits.period_s,
+                motion=options.get("motion"),
+                repeat=bool(options.get("repeat", True)),
             )
         )
 

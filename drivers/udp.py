@@ -64,8 +64,9 @@ from drivers.udp_protocol import (
     pack_command,
     packet_size,
 )
-from hal import HalConfigurationError, HalConnectionError, Sample, SensorPort
-from seatctl.config import I_MAX_HARD_LIMIT_A
+from drivers.udp_settings import UDP_SETTINGS, UdpSettings
+from hal import BackendContext, HalConfigurationError, HalConnectionError, Sample, SensorPort
+from hal.limits import I_MAX_HARD_LIMIT_A
 
 _log = structlog.get_logger("drivers.udp")
 
@@ -309,6 +310,7 @@ class UdpBackend(LinkBackend[socket.socket]):
     """
 
     name = "udp"
+    settings = UDP_SETTINGS
 
     def __init__(
         self,
@@ -330,16 +332,15 @@ class UdpBackend(LinkBackend[socket.socket]):
         self.amplifier_port = AmplifierPort(amplifier, self.link, i_max_a)
 
     @classmethod
-    def from_config(cls, config: Any, **options: Any) -> Self:
-        """Build from ``backend.udp.bind``/``peer``/``auth_key_file``, ``runtime.pacing``
-        (``pacing=`` overrides it), ``backend.amplifier`` and ``watchdog.i_max_a``."""
-        cfg = cls.seatctl_config(config)
-        udp = cfg.backend.udp
+    def from_context(cls, context: BackendContext, **options: Any) -> Self:
+        """Build from ``backend.udp.bind``/``peer``/``auth_key_file``, the host's pacing
+        (``pacing=`` overrides it), ``backend.amplifier`` and the host's current limit."""
+        udp = context.section("udp", UdpSettings)
         return cls(
             bind=parse_address(udp.bind, "backend.udp.bind"),
             peer=parse_address(udp.peer, "backend.udp.peer"),
             key=link_key_from_config(udp.auth_key_file),
-            **cls.amplifier_options(cfg, options),
+            **cls.amplifier_options(context, options),
         )
 
     @property

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Any, Self
+from typing import Any, ClassVar, Self
 
+from hal.context import BackendContext
 from hal.sample import Sample
 
 
@@ -84,11 +86,26 @@ class Backend(ABC):
 
     #: Registry name, set by subclasses.
     name: str = ""
+    #: The settings sections the backend reads, by name (``backend.<name>`` in the
+    #: application's configuration; :mod:`hal.settings`). Backends may share a section.
+    settings: ClassVar[Mapping[str, type]] = {}
+    #: Whether the backend runs the application's model of the seat
+    #: (:attr:`hal.BackendContext.seat`).
+    simulates_seat: ClassVar[bool] = False
 
     @classmethod
     @abstractmethod
-    def from_config(cls, config: Any, **options: Any) -> Self:
-        """Build the backend from the application's resolved configuration object."""
+    def from_context(cls, context: BackendContext, **options: Any) -> Self:
+        """Build the backend from what the application hands it.
+
+        Parameters
+        ----------
+        context
+            The host's limits, the pacing, the backend's built settings sections and,
+            when :attr:`simulates_seat`, the model of the seat.
+        **options
+            Backend-specific extras a caller may pass (tests, studies).
+        """
 
     @property
     @abstractmethod

@@ -9,8 +9,7 @@ the dotted key and what is allowed. Nothing downstream ever sees a raw dict.
 from __future__ import annotations
 
 import dataclasses
-import math
-import re
+import functools
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -20,12 +19,16 @@ from typing import Any, TypeVar
 
 import yaml
 
+from hal import registry as backend_registry
+from hal import settings as hal_settings
+from hal.errors import HalConfigurationError
+from hal.limits import I_MAX_HARD_LIMIT_A
+from hal.settings import HostLimits, SettingsError
 from seatctl.errors import ConfigError, InputFileError
 from seatctl.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
 from seatctl.textfile import MAX_YAML_BYTES, read_user_text
 
-#: Hard ceiling of the damper current; the watchdog enforces it whatever the config says.
-I_MAX_HARD_LIMIT_A = 2.0
+__all__ = ["I_MAX_HARD_LIMIT_A"]  # the hard ceiling of the damper current lives in hal
 
 T = TypeVar("T")
 
@@ -52,10 +55,8 @@ def fld(
     doc
         One line shown in error messages and in the README's key table.
     """
-    meta = {"lo": lo, "hi": hi, "choices": choices, "lo_open": lo_open, "doc": doc}
-    if isinstance(default, (dict, list)) or dataclasses.is_dataclass(default):
-        return field(default_factory=lambda: default, metadata=meta)
-    return field(default=default, metadata=meta)
+    # One declaration for the application's keys and the backends' (hal.settings).
+    return hal_settings.setting(default, lo=lo, hi=hi, choices=choices, lo_open=lo_open, doc=doc)
 
 
 def section(cls: type[T]) -> type[T]:
@@ -391,97 +392,59 @@ class RecorderConfig:
 
 
 @section
-class UdpConfig:
-    """Speedgoat-style UDP link (DESIGN.md 10)."""
+class BackendConfig:
+    """Which HAL backend the daemon uses, and the settings sections of every backend.
 
-    bind: str = fld("127.0.0.1:25001", doc="host:port this daemon listens on")
-    peer: str = fld("127.0.0.1:25000", doc="host:port of the target; nobody else is heard")
-    auth_key_file: str = fld(
-        "", doc="file holding the link's HMAC key (owner-only, >= 16 bytes); empty = no auth"
-    )
-
-
-@section
-class CanConfig:
-    """Amplifier board on CAN (DESIGN.md 10)."""
-
-    interface: str = fld("virtual", doc="python-can interface name (socketcan, virtual, ...)")
-    channel: str = fld("seatctl0")
-    bitrate: int = fld(1000000, lo=10000, hi=8000000)
-    dbc: str = fld("", doc="DBC file; empty = the packaged configs/seatctl.dbc")
-    host: str = fld("127.0.0.1", doc="socketcand server host (interface socketcand only)")
-    port: int = fld(29536, lo=1, hi=65535, doc="socketcand server port (socketcand only)")
-    send_timeout_s: float = fld(
-        0.001, lo=0.0, hi=0.1, doc="setpoint send timeout; a late frame faults the link"
-    )
-
-
-@section
-class SerialConfig:
-    """USB-serial DAC board (DESIGN.md 10)."""
-
-    port: str = fld("/dev/ttyUSB0")
-    baudrate: int = fld(921600, lo=9600, hi=12000000)
-
-
-#: Largest stage transconductance [A/V]: the links carry the input voltage in 1 mV steps,
-#: and half a step must move the coil current by at most 1 mA.
-TRANSCONDUCTANCE_MAX_A_V = 2.0
-#: The OPA549's supply is at most +/-30 V; no input voltage beyond it means anything.
-AMPLIFIER_VOLTS_LIMIT_V = 30.0
-
-
-@section
-class AmplifierConfig:
-    """OPA549 power amplifier behind the far end's DAC (DESIGN.md 10).
-
-    The whole-config check that these keys map every voltage the driver can emit into
-    [0, ``watchdog.i_max_a``] is :func:`drivers.opa549.check_stage`, run by
-    :meth:`Config.validate`.
+    The sections (``backend.udp``, ``backend.can``, ``backend.serial``,
+    ``backend.amplifier``, and a plugin's own) are declared by the drivers
+    (:attr:`hal.Backend.settings`) and composed here through the registry:
+    :func:`backend_config_class` is this class with one field per section.
     """
 
-    transconductance_a_v: float = fld(
-        0.5, lo=0.01, hi=TRANSCONDUCTANCE_MAX_A_V, doc="amps per input volt of the stage"
-    )
-    offset_v: float = fld(
-        0.0,
-        lo=-AMPLIFIER_VOLTS_LIMIT_V,
-        hi=AMPLIFIER_VOLTS_LIMIT_V,
-        doc="input volts at 0 A; within v_min..v_max",
-    )
-    v_min: float = fld(
-        -10.0,
-        lo=-AMPLIFIER_VOLTS_LIMIT_V,
-        hi=AMPLIFIER_VOLTS_LIMIT_V,
-        doc="lowest voltage the far end's DAC can put on the amplifier input",
-    )
-    v_max: float = fld(
-        10.0,
-        lo=-AMPLIFIER_VOLTS_LIMIT_V,
-        hi=AMPLIFIER_VOLTS_LIMIT_V,
-        doc="highest voltage the far end's DAC can put on the amplifier input",
-    )
-    status_timeout_s: float = fld(
-        0.010,
-        lo=0.002,
-        hi=0.05,
-        doc="oldest far-end status accepted, and longest the far end may take to confirm E/S",
-    )
-
-    def validate(self, prefix: str) -> None:
-        if not self.v_min < self.v_max:
-            raise ConfigError(f"{prefix}.v_min", "must be below v_max", f"< {self.v_max}")
-
-
-@section
-class BackendConfig:
-    """Which HAL backend the daemon uses and its transport settings."""
-
     name: str = fld("sim", doc="a registered backend (see `seatctl run --backend help`)")
-    udp: UdpConfig = fld(UdpConfig())
-    can: CanConfig = fld(CanConfig())
-    serial: SerialConfig = fld(SerialConfig())
-    amplifier: AmplifierConfig = fld(AmplifierConfig())
+
+    def __getattr__(self, name: str) -> Any:
+        # Only reached for a name that is no field: a section no backend declares.
+        raise AttributeError(f"backend has no settings section '{name}'")
+
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]:
+        # The composed class is built at run time: pickle the values, rebuild the class.
+        return _backend_config_from_values, (
+            {f.name: getattr(self, f.name) for f in dataclasses.fields(typing.cast(Any, self))},
+        )
+
+
+@functools.cache
+def backend_config_class() -> type[BackendConfig]:
+    """:class:`BackendConfig` with one field per settings section of every backend the
+    registry knows (built-ins and ``seatctl.backends`` entry points), in name order.
+
+    Raises
+    ------
+    ConfigError
+        Keyed ``backend`` when two backends declare one section name differently.
+    """
+    try:
+        sections = backend_registry.all_settings(reserved=("name",))
+    except HalConfigurationError as exc:
+        raise ConfigError("backend", str(exc)) from exc
+    fields = [
+        (name, cls, field(default_factory=cls, metadata={"doc": cls.__doc__ or ""}))
+        for name, cls in sorted(sections.items())
+    ]
+    composed = dataclasses.make_dataclass(
+        "BackendConfig", fields, bases=(BackendConfig,), frozen=True, slots=True
+    )
+    composed.__module__ = __name__
+    return composed
+
+
+def _backend_config_from_values(values: dict[str, Any]) -> BackendConfig:
+    return backend_config_class()(**values)
+
+
+def _default_backend() -> BackendConfig:
+    return backend_config_class()()
 
 
 @section
@@ -513,17 +476,19 @@ class Config:
     watchdog: WatchdogConfig = fld(WatchdogConfig())
     runtime: RuntimeConfig = fld(RuntimeConfig())
     recorder: RecorderConfig = fld(RecorderConfig())
-    backend: BackendConfig = fld(BackendConfig())
+    backend: BackendConfig = field(default_factory=_default_backend, metadata={"doc": ""})
     bound: BoundConfig = fld(BoundConfig())
 
     def validate(self, prefix: str) -> None:
-        # The amplifier's keys are only safe together with the current limit: the stage
-        # check lives with the driver that emits the voltages (imported here, not at the
-        # top, because the drivers import this module).
-        from drivers.opa549 import check_stage
-
-        where = f"{prefix}.backend.amplifier" if prefix else "backend.amplifier"
-        check_stage(self.backend.amplifier, self.watchdog.i_max_a, where)
+        # Backend settings may only be safe together with the host's limits (the
+        # amplifier's voltages against watchdog.i_max_a): each section checks itself.
+        limits = HostLimits(period_s=self.runtime.period_s, i_max_a=self.watchdog.i_max_a)
+        where = f"{prefix}.backend" if prefix else "backend"
+        for f in dataclasses.fields(typing.cast(Any, self.backend)):
+            try:
+                hal_settings.check_host(getattr(self.backend, f.name), f"{where}.{f.name}", limits)
+            except SettingsError as exc:
+                raise ConfigError(exc.key, exc.problem, exc.allowed) from exc
         # Rates against time steps need keys of several sections at once.
         from seatctl.config_stability import check_step_stability
 
@@ -553,61 +518,10 @@ def packaged_file(name: str) -> Path:
 
 
 def _resolved_hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-_FLOAT_TEXT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", re.ASCII)
-
-
-def _coerce(key: str, value: Any, kind: Any, meta: Mapping[str, Any]) -> Any:
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(key, f"expected true or false, got {value!r}", "true, false")
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(key, f"expected an integer, got {value!r}", _range_text(meta))
-        number: float = value
-    elif kind is float:
-        if isinstance(value, str) and _FLOAT_TEXT.fullmatch(value.strip()):
-            value = float(value)  # YAML 1.1 reads 1e6 (no dot) as a string
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(key, f"expected a number, got {value!r}", _range_text(meta))
-        number = float(value)
-        if not math.isfinite(number):
-            raise ConfigError(key, f"expected a finite number, got {value!r}", _range_text(meta))
-        value = number
-    elif kind is str:
-        if not isinstance(value, str):
-            raise ConfigError(key, f"expected a string, got {value!r}", _choices_text(meta))
-        choices = meta.get("choices")
-        if choices and value not in choices:
-            raise ConfigError(key, f"unknown value '{value}'", choices)
-        return value
-    else:  # pragma: no cover - schema error, not user error
-        raise TypeError(f"unsupported config type {kind!r} for {key}")
-    lo, hi = meta.get("lo"), meta.get("hi")
-    if lo is not None and (number < lo or (meta.get("lo_open") and number == lo)):
-        raise ConfigError(key, f"{value} is out of range", _range_text(meta))
-    if hi is not None and number > hi:
-        raise ConfigError(key, f"{value} is out of range", _range_text(meta))
-    return value
-
-
-def _range_text(meta: Mapping[str, Any]) -> str:
-    lo, hi = meta.get("lo"), meta.get("hi")
-    if lo is None and hi is None:
-        return "any finite number"
-    if hi is None:
-        return f"{'>' if meta.get('lo_open') else '>='} {lo}"
-    if lo is None:
-        return f"<= {hi}"
-    return f"{lo}{' (exclusive)' if meta.get('lo_open') else ''} to {hi}"
-
-
-def _choices_text(meta: Mapping[str, Any]) -> str | None:
-    choices = meta.get("choices")
-    return ", ".join(choices) if choices else None
+    hints = typing.get_type_hints(cls)
+    if cls is Config:
+        hints["backend"] = backend_config_class()
+    return hints
 
 
 def build_section(cls: type[T], raw: Any, prefix: str) -> T:
@@ -627,31 +541,12 @@ def build_section(cls: type[T], raw: Any, prefix: str) -> T:
     ConfigError
         On an unknown key, a wrong type or a value out of range.
     """
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, Mapping):
-        raise ConfigError(
-            prefix or "<top level>", f"expected a mapping, got {raw!r}", "a mapping of keys"
-        )
-    hints = _resolved_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    for key in raw:
-        if key not in fields:
-            where = f"{prefix}.{key}" if prefix else str(key)
-            raise ConfigError(where, "unknown key", fields)
-    values: dict[str, Any] = {}
-    for name, f in fields.items():
-        key = f"{prefix}.{name}" if prefix else name
-        kind = hints[name]
-        if dataclasses.is_dataclass(kind):
-            values[name] = build_section(kind, raw.get(name), key)  # type: ignore[arg-type]
-        elif name in raw:
-            values[name] = _coerce(key, raw[name], kind, f.metadata)
-    obj = cls(**values)
-    validate = getattr(obj, "validate", None)
-    if validate is not None:
-        validate(prefix)
-    return obj
+    # One schema engine for the application's sections and the backends' (hal.settings);
+    # its errors become ConfigError (exit 2) here.
+    try:
+        return hal_settings.from_mapping(cls, raw, prefix, types=_resolved_hints(cls))
+    except SettingsError as exc:
+        raise ConfigError(exc.key, exc.problem, exc.allowed) from exc
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

@@ -223,7 +223,7 @@ class ProbeBackend(Backend):
         self._current = _GateCurrentPort(inner.current, pattern, self._sensors, self.record)
 
     @classmethod
-    def from_config(cls, config: Any, **options: Any) -> Self:  # pragma: no cover - not registered
+    def from_context(cls, context: Any, **options: Any) -> Self:  # pragma: no cover - unregistered
         raise NotImplementedError("ProbeBackend wraps a built backend; it is not in the registry")
 
     @property

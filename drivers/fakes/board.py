@@ -15,8 +15,8 @@ from typing import Any
 
 from drivers.fakes.far_end import EventLog, FarEnd
 from drivers.fakes.pacer import Pacer
-from drivers.opa549 import OPA549
-from seatctl.config import Config
+from drivers.opa549 import OPA549, AmplifierSettings
+from hal import BackendContext
 
 
 class FakeBoard(ABC):
@@ -24,8 +24,8 @@ class FakeBoard(ABC):
 
     Parameters
     ----------
-    config
-        Seat, sensors, excitation, period and amplifier stage.
+    context
+        The seat model, the period, the current limit and ``backend.amplifier``.
     log
         Event log (see :mod:`drivers.fakes.far_end`).
     heartbeat_timeout_s
@@ -34,12 +34,16 @@ class FakeBoard(ABC):
 
     #: Name of the daemon thread :meth:`start` runs the loop in.
     thread_name = "fake-board"
+    #: The board runs the application's model of the seat (:class:`hal.BackendContext`).
+    simulates_seat = True
 
-    def __init__(self, config: Config, log: EventLog, heartbeat_timeout_s: float) -> None:
-        self.period_s = config.runtime.period_s
+    def __init__(self, context: BackendContext, log: EventLog, heartbeat_timeout_s: float) -> None:
+        self.period_s = context.limits.period_s
         self.log = log
-        self.amplifier = OPA549(config.backend.amplifier, config.watchdog.i_max_a)
-        self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
+        self.amplifier = OPA549(
+            context.section("amplifier", AmplifierSettings), context.limits.i_max_a
+        )
+        self.far = FarEnd.for_context(context, log, heartbeat_timeout_s)
         self.pacer = Pacer(self.period_s)
         self.stop_event = threading.Event()
         self.superseded = 0

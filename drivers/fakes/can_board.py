@@ -19,9 +19,10 @@ from typing import Any
 import can
 
 from drivers.can_protocol import BoardCodec, BoardStatus, SensorFrame
+from drivers.can_settings import CAN_SETTINGS, CanSettings
 from drivers.fakes.board import FakeBoard
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
-from seatctl.config import Config
+from hal import BackendContext
 
 
 class FakeCanBoard(FakeBoard):
@@ -29,8 +30,9 @@ class FakeCanBoard(FakeBoard):
 
     Parameters
     ----------
-    config
-        Seat, sensors, excitation, period and amplifier stage.
+    context
+        The seat model, the period, the current limit, ``backend.amplifier`` and
+        ``backend.can``.
     bus
         The python-can bus the board sits on (owned by the caller).
     log
@@ -42,12 +44,13 @@ class FakeCanBoard(FakeBoard):
     """
 
     thread_name = "fake-can-board"
+    settings = CAN_SETTINGS
 
-    def __init__(self, config: Config, bus: can.BusABC, log: EventLog, dbc: str = "",
+    def __init__(self, context: BackendContext, bus: can.BusABC, log: EventLog, dbc: str = "",
                  heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S) -> None:  # fmt: skip
-        super().__init__(config, log, heartbeat_timeout_s)
+        super().__init__(context, log, heartbeat_timeout_s)
         self.bus = bus
-        self.codec = BoardCodec(dbc or config.backend.can.dbc)
+        self.codec = BoardCodec(dbc or context.section("can", CanSettings).dbc)
         self.rejects = {"decode": 0, "alive": 0}
         self.send_errors = 0
         self._alive = 0

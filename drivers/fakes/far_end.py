@@ -37,8 +37,7 @@ import time
 from typing import IO, Any
 
 from drivers.sim import SimulatedSeat
-from hal import SampleStatus
-from seatctl.config import Config
+from hal import BackendContext, SampleStatus
 
 #: The far end's heartbeat: 0 A when no command has arrived for this long (DESIGN.md 8).
 HEARTBEAT_TIMEOUT_S = 0.050
@@ -143,19 +142,23 @@ class FarEnd:
         self.max_applied_a = 0.0
 
     @classmethod
-    def for_config(
-        cls, config: Config, log: EventLog, heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S
+    def for_context(
+        cls,
+        context: BackendContext,
+        log: EventLog,
+        heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S,
     ) -> FarEnd:
-        """A far end running the seat, sensors and excitation of ``config``.
+        """A far end running the seat model of ``context`` at its period.
 
         The seat's numba kernels are compiled (or loaded from cache) here, on a throwaway
         seat, so the first paced tick is not seconds late.
         """
-        warm = SimulatedSeat(config, rest_ticks=0)
+        model, period_s = context.seat_model(), context.limits.period_s
+        warm = SimulatedSeat(model, period_s, rest_ticks=0)
         for _ in range(2):
             warm.measure()
             warm.apply(0.0)
-        return cls(SimulatedSeat(config, repeat=True), log, heartbeat_timeout_s)
+        return cls(SimulatedSeat(model, period_s, repeat=True), log, heartbeat_timeout_s)
 
     def command(self, current_a: float, enabled: bool, now: float) -> None:
         """A valid command arrived at ``now``; the newest one wins at the next tick."""

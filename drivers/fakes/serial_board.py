@@ -19,10 +19,9 @@ import os
 import tty
 from typing import Any
 
-from drivers.can_protocol import seq16_step
 from drivers.fakes.board import FakeBoard
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
-from drivers.sequence import SequenceTracker
+from drivers.sequence import SequenceTracker, seq16_step
 from drivers.serial_protocol import (
     FLAG_ENABLE,
     TYPE_SETPOINT,
@@ -31,7 +30,8 @@ from drivers.serial_protocol import (
     SetpointFrame,
     pack_sensors,
 )
-from seatctl.config import Config
+from drivers.serial_settings import SERIAL_SETTINGS
+from hal import BackendContext
 
 
 class FakeSerialBoard(FakeBoard):
@@ -39,8 +39,8 @@ class FakeSerialBoard(FakeBoard):
 
     Parameters
     ----------
-    config
-        Seat, sensors, excitation, period and amplifier stage.
+    context
+        The seat model, the period, the current limit and ``backend.amplifier``.
     log
         Event log (see :mod:`drivers.fakes.far_end`).
     heartbeat_timeout_s
@@ -48,10 +48,11 @@ class FakeSerialBoard(FakeBoard):
     """
 
     thread_name = "fake-serial-board"
+    settings = SERIAL_SETTINGS
 
-    def __init__(self, config: Config, log: EventLog,
+    def __init__(self, context: BackendContext, log: EventLog,
                  heartbeat_timeout_s: float = HEARTBEAT_TIMEOUT_S) -> None:  # fmt: skip
-        super().__init__(config, log, heartbeat_timeout_s)
+        super().__init__(context, log, heartbeat_timeout_s)
         self.decoder = FrameDecoder(TYPE_SETPOINT)
         self.master_fd, self._slave_fd = os.openpty()
         # Raw before any host opens it: a cooked pty would echo the fake's own frames back.

@@ -22,14 +22,14 @@ import contextlib
 import socket
 import threading
 import time
-from typing import Any
+from typing import IO, Any, Self
 
 from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog, FarEnd
 from drivers.fakes.pacer import Pacer
 from drivers.link_key import LinkKey
-from drivers.opa549 import OPA549
+from drivers.opa549 import OPA549, AmplifierSettings
 from drivers.sequence import SequenceTracker, Verdict
-from drivers.udp import Address, resolve_ipv4, seq32_step
+from drivers.udp import Address, link_key_from_config, parse_address, resolve_ipv4, seq32_step
 from drivers.udp_protocol import (
     CommandPacket,
     Reject,
@@ -38,16 +38,17 @@ from drivers.udp_protocol import (
     pack_sensor,
     packet_size,
 )
-from seatctl.config import Config
+from drivers.udp_settings import UDP_SETTINGS, UdpSettings
+from hal import BackendContext, FakePeer
 
 
-class FakeTarget:
+class FakeTarget(FakePeer):
     """The fake target: a UDP endpoint, a far end and a pacer.
 
     Parameters
     ----------
-    config
-        Plant, sensors, excitation and period of the simulated seat.
+    context
+        The seat model, the period, the current limit and ``backend.amplifier``.
     bind
         Address the target listens on (the host's ``backend.udp.peer``).
     peer
@@ -64,9 +65,11 @@ class FakeTarget:
         unauthenticated 40-byte format.
     """
 
+    settings = UDP_SETTINGS
+
     def __init__(
         self,
-        config: Config,
+        context: BackendContext,
         bind: Address,
         peer: Address,
         log: EventLog,
@@ -74,9 +77,11 @@ class FakeTarget:
         thermal_at_s: float | None = None,
         key: LinkKey | None = None,
     ) -> None:
-        self.period_s = config.runtime.period_s
-        self.far = FarEnd.for_config(config, log, heartbeat_timeout_s)
-        self.amplifier = OPA549(config.backend.amplifier, config.watchdog.i_max_a)
+        self.period_s = context.limits.period_s
+        self.far = FarEnd.for_context(context, log, heartbeat_timeout_s)
+        self.amplifier = OPA549(
+            context.section("amplifier", AmplifierSettings), context.limits.i_max_a
+        )
         self.log = log
         self.bind_address = bind
         self.peer_address = peer
@@ -95,6 +100,49 @@ class FakeTarget:
         self._socket: socket.socket | None = None
         self.stop_event = threading.Event()
         self.pacer = Pacer(self.period_s)
+
+    @classmethod
+    def from_context(
+        cls,
+        context: BackendContext,
+        log_stream: IO[str],
+        *,
+        bind: str | None = None,
+        peer: str | None = None,
+        thermal_at_s: float | None = None,
+        **options: Any,
+    ) -> Self:
+        """The target the host's ``backend.udp`` settings describe (``seatctl fake-target``).
+
+        It listens where the host sends (``backend.udp.peer``, or ``bind``) and answers
+        where the host listens (``backend.udp.bind``, or ``peer``); with
+        ``backend.udp.auth_key_file`` the link is authenticated both ways.
+
+        Raises
+        ------
+        hal.HalConfigurationError
+            Naming the option or key whose address or key file cannot be used.
+        """
+        udp = context.section("udp", UdpSettings)
+        bind_address = parse_address(bind or udp.peer, "--bind" if bind else "backend.udp.peer")
+        peer_address = parse_address(peer or udp.bind, "--peer" if peer else "backend.udp.bind")
+        key = link_key_from_config(udp.auth_key_file)
+        log = EventLog(log_stream, keep=False)
+        return cls(context, bind_address, peer_address, log, HEARTBEAT_TIMEOUT_S, thermal_at_s, key)
+
+    @property
+    def description(self) -> str:
+        """Where it listens, where it sends, and whether the link is authenticated."""
+        auth = "authenticated" if self.key is not None else "unauthenticated"
+        (bind_host, bind_port), (peer_host, peer_port) = self.bind_address, self.peer_address
+        return (
+            f"listening on {bind_host}:{bind_port}, sending sensor packets to "
+            f"{peer_host}:{peer_port} once the host's first command arrives ({auth} link)"
+        )
+
+    def request_stop(self) -> None:
+        """Ask :meth:`run` to end after its current tick (safe from a signal handler)."""
+        self.stop_event.set()
 
     def open(self) -> Address:
         """Bind; returns the bound address (useful with port 0)."""

@@ -6,6 +6,10 @@ For commissioning without hardware and for tests (DESIGN.md 10, fakes): run it, 
 timestamp, heartbeat timeouts, and a final ``summary``. SIGTERM and SIGINT end it with the
 summary written. With ``backend.udp.auth_key_file`` in the config (the same config, and
 so the same key file, as the daemon's) the link is authenticated both ways.
+
+The target itself is a driver's (:class:`hal.FakePeer` registered as ``udp``): this
+command finds it through the registry, as the daemon finds its backend, and hands it the
+settings and the seat model; it never imports ``drivers``.
 """
 
 from __future__ import annotations
@@ -17,13 +21,15 @@ import sys
 from types import FrameType
 from typing import IO, Any, cast
 
-from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
-from drivers.fakes.target import FakeTarget
-from drivers.udp import link_key_from_config, parse_address
 from hal import HalError
+from hal.registry import fake_peer_class
 from seatctl.commands.common import add_config_options, config_from_args
 from seatctl.commands.status_file import StatusStream, open_status_file
 from seatctl.errors import SeatctlError, UsageError
+from seatctl.runtime.backends import context_for
+
+#: The transport whose far end this command fakes.
+TRANSPORT = "udp"
 
 
 def register(sub: Any) -> None:
@@ -75,41 +81,43 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     if args.duration is not None and not args.duration > 0:
         raise UsageError(f"--duration must be positive, got {args.duration}")
-    # The target listens where the host sends (backend.udp.peer) and answers where the
-    # host listens (backend.udp.bind); name whichever the user actually gave.
-    bind_key = "--bind" if args.bind else "backend.udp.peer"
-    peer_key = "--peer" if args.peer else "backend.udp.bind"
-    try:
-        bind = parse_address(args.bind or config.backend.udp.peer, bind_key)
-        peer = parse_address(args.peer or config.backend.udp.bind, peer_key)
-        key = link_key_from_config(config.backend.udp.auth_key_file)
-    except HalError as exc:
-        raise UsageError(str(exc)) from exc
     if args.thermal_at is not None and not (
         math.isfinite(args.thermal_at) and args.thermal_at >= 0.0
     ):
         raise UsageError(f"--thermal-at must be a time >= 0 s, got {args.thermal_at}")
+    try:
+        peer_class = fake_peer_class(TRANSPORT)
+    except HalError as exc:
+        raise SeatctlError(str(exc)) from exc
+    context = context_for(peer_class, config)
     stream: IO[str] = sys.stdout
     status: StatusStream | None = None
     if args.status_file:
         status = StatusStream(open_status_file(args.status_file), args.status_file, _no_op)
         stream = cast(IO[str], status)
-    log = EventLog(stream, keep=False)
-    target = FakeTarget(config, bind, peer, log, HEARTBEAT_TIMEOUT_S, args.thermal_at, key)
+    try:
+        # The peer names the option or key of an address or key file it cannot use.
+        target = peer_class.from_context(
+            context, stream, bind=args.bind, peer=args.peer, thermal_at_s=args.thermal_at
+        )
+    except HalError as exc:
+        if stream is not sys.stdout:
+            stream.close()
+        raise UsageError(str(exc)) from exc
     if status is not None:
         # A status file that stops taking lines stops the target: its log is the record
         # of what was applied, and a target that cannot keep it must not go on unseen.
-        status.on_failure = target.stop_event.set
+        status.on_failure = target.on_log_failure
 
     def _stop(signum: int, frame: FrameType | None) -> None:
-        target.stop_event.set()
+        target.request_stop()
 
     previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         try:
             target.open()
         except (OSError, HalError) as exc:
-            raise SeatctlError(f"fake-target cannot bind {bind[0]}:{bind[1]}: {exc}") from exc
+            raise SeatctlError(f"fake-target cannot open its link: {exc}") from exc
         rt = config.runtime
         if rt.rt_priority or rt.cpu >= 0:
             # The same knobs as the daemon: a target that misses its deadlines on a busy
@@ -118,13 +126,7 @@ def run(args: argparse.Namespace) -> int:
             from seatctl.runtime.realtime import apply_realtime
 
             apply_realtime(rt.rt_priority, rt.cpu, False, get_logger("seatctl.fake_target"))
-        auth = "authenticated" if key is not None else "unauthenticated"
-        print(
-            f"seatctl fake-target: listening on {bind[0]}:{bind[1]}, sending sensor packets "
-            f"to {peer[0]}:{peer[1]} once the host's first command arrives ({auth} link)",
-            file=sys.stderr,
-            flush=True,
-        )
+        print(f"seatctl fake-target: {target.description}", file=sys.stderr, flush=True)
         target.run(args.duration)
     finally:
         target.close()

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from hal import Backend, SampleStatus, backend_class
-from hal.errors import HalConfigurationError, HalError
+from hal import Backend, SampleStatus
+from hal.errors import HalError
 from seatctl import __version__
 from seatctl.config import Config, evaluation_skip_s
 from seatctl.control.controller import Controller
@@ -38,6 +38,7 @@ from seatctl.control.estimator import (
 )
 from seatctl.control.params import RECORD_NAMES, RECORD_SIZE
 from seatctl.errors import ConfigError
+from seatctl.runtime.backends import open_backend
 from seatctl.runtime.clock import Clock, MonotonicClock, VirtualClock
 from seatctl.runtime.log import get_logger
 from seatctl.runtime.metrics_buffer import MetricsBuffer
@@ -108,15 +109,6 @@ class RunResult:
     record_dropped_blocks: int = 0
     #: The law's estimate of the seated mass at the end of the run [kg] (None: no such law).
     mass_estimate_kg: float | None = None
-
-
-def open_backend(config: Config, **options: Any) -> Backend:
-    """Build the configured backend through the registry (never imported directly)."""
-    try:
-        cls = backend_class(config.backend.name)
-    except HalConfigurationError as exc:
-        raise ConfigError("backend.name", str(exc)) from exc
-    return cls.from_config(config, **options)
 
 
 class ControlDaemon:

@@ -42,6 +42,7 @@ from drivers.fakes.serial_board import FakeSerialBoard
 from drivers.fakes.socketcand import SocketcandServer
 from drivers.fakes.target import FakeTarget
 from seatctl.config import load_config
+from seatctl.runtime.backends import context_for
 
 REPO = Path(__file__).resolve().parent.parent.parent
 CONFIGS = REPO / "configs"
@@ -164,21 +165,28 @@ def _fake_far_end(kind: str, *fake_overrides: str) -> Iterator[_Rig]:
         sets = [f"backend.udp.bind=127.0.0.1:{host_port}",
                 f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
         config = load_config(RIG["udp"], [*sets, *fake_overrides])
-        fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port), log)
+        fake = FakeTarget(
+            context_for(FakeTarget, config),
+            ("127.0.0.1", target_port),
+            ("127.0.0.1", host_port),
+            log,
+        )
     elif kind == "can":
         channel = f"adv-amp-{uuid.uuid4().hex[:8]}"
         on_bus = ["backend.can.interface=virtual", f"backend.can.channel={channel}"]
         config = load_config(RIG["can"], [*on_bus, *fake_overrides])
         bus = can.Bus(interface="virtual", channel=channel)
         cleanup.append(bus.shutdown)
-        fake = FakeCanBoard(config, bus, log)
+        fake = FakeCanBoard(context_for(FakeCanBoard, config), bus, log)
         server = SocketcandServer(channel)
         server.start()
         cleanup.insert(0, server.stop)
         sets = ["backend.can.interface=socketcand", f"backend.can.channel={channel}",
                 f"backend.can.port={server.port}"]  # fmt: skip
     else:
-        fake = FakeSerialBoard(load_config(RIG["serial"], list(fake_overrides)), log)
+        fake = FakeSerialBoard(
+            context_for(FakeSerialBoard, load_config(RIG["serial"], list(fake_overrides))), log
+        )
         sets = [f"backend.serial.port={fake.port_path}"]
     args = ["--config", str(RIG[kind])]
     for item in sets:

@@ -24,6 +24,7 @@ from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
 from drivers.udp_protocol import SensorPacket, pack_sensor
 from seatctl.config import load_config
+from seatctl.runtime.backends import context_for
 
 FORGED_AHEAD = 2_000_000_000
 
@@ -38,7 +39,10 @@ def test_forged_sequence_jump_does_not_become_billions_of_missed_slots() -> None
     host_port, target_port = free_udp_port(), free_udp_port()
     config = load_config(None, [])
     fake = FakeTarget(
-        config, ("127.0.0.1", target_port), ("127.0.0.1", host_port), EventLog(keep=False)
+        context_for(FakeTarget, config),
+        ("127.0.0.1", target_port),
+        ("127.0.0.1", host_port),
+        EventLog(keep=False),
     )
     fake.start()
     try:

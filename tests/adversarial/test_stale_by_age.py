@@ -39,6 +39,7 @@ from drivers.fakes.pacer import Pacer
 from drivers.fakes.socketcand import SocketcandServer
 from drivers.fakes.target import FakeTarget
 from seatctl.config import load_config
+from seatctl.runtime.backends import context_for
 
 JITTER_OF_PERIOD = 0.5
 #: A pause of the fake this long is a real gap in the stream, not jitter.
@@ -122,7 +123,12 @@ def jittered_far_end(kind: str, jitter_s: float) -> Iterator[tuple[Any, Jittered
     pacer = JitteredPacer(period_s, jitter_s, seed=12)
     if kind == "udp":
         host_port, target_port = free_udp_port(), free_udp_port()
-        fake: Any = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port), log)
+        fake: Any = FakeTarget(
+            context_for(FakeTarget, config),
+            ("127.0.0.1", target_port),
+            ("127.0.0.1", host_port),
+            log,
+        )
         args = ["--config", str(REPO / "configs" / "rig-udp.yaml"),
                 "--set", f"backend.udp.bind=127.0.0.1:{host_port}",
                 "--set", f"backend.udp.peer=127.0.0.1:{target_port}"]  # fmt: skip
@@ -136,7 +142,7 @@ def jittered_far_end(kind: str, jitter_s: float) -> Iterator[tuple[Any, Jittered
         return
     channel = f"stale-age-{random.randrange(1 << 30)}"
     board_bus = can.Bus(interface="virtual", channel=channel)
-    fake = FakeCanBoard(config, board_bus, log)
+    fake = FakeCanBoard(context_for(FakeCanBoard, config), board_bus, log)
     server = TimedSocketcandServer(channel, fake.codec.sensors_id)
     pacer.sent = server.sent  # what the host is sent, after the relay
     pacer.record = False

@@ -38,6 +38,7 @@ from drivers.fakes.target import FakeTarget
 from drivers.link_key import LinkKey, load_key_file
 from drivers.udp_protocol import SensorPacket, pack_sensor
 from seatctl.config import load_config
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.recorder import read_recording
 
 REPO = Path(__file__).resolve().parents[2]
@@ -108,8 +109,8 @@ def link(tmp_path: Path, key_file: Path | None = None) -> Iterator[Session]:
         overrides.append(f"backend.udp.auth_key_file={key_file}")
     config = load_config(RIG, overrides)
     key = None if key_file is None else load_key_file(str(key_file), "test key")
-    fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port),
-                      EventLog(keep=False), key=key)  # fmt: skip
+    fake = FakeTarget(context_for(FakeTarget, config), ("127.0.0.1", target_port),
+                      ("127.0.0.1", host_port), EventLog(keep=False), key=key)  # fmt: skip
     fake.start()
     record = tmp_path / "run.h5"
     sets = [arg for o in overrides for arg in ("--set", o)]

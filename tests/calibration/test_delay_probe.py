@@ -20,6 +20,7 @@ from seatctl.delay_probe import (
     probe_pattern,
     run_probe,
 )
+from seatctl.runtime.backends import context_for
 
 PERIOD_S = 0.001
 
@@ -79,7 +80,7 @@ class _Backend(Backend):
         self._sensors = _Sensors()
 
     @classmethod
-    def from_config(cls, config: Any, **options: Any) -> _Backend:
+    def from_context(cls, context: Any, **options: Any) -> _Backend:
         return cls()
 
     @property
@@ -131,7 +132,7 @@ def _sim_config(**overrides: object) -> Config:
 
 def test_probe_runs_through_the_daemon_and_ends_safe() -> None:
     config = _sim_config()
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     out = run_probe(config, 1.0, 4.0, seed=3, backend=backend)
     assert out.is_complete
     rec = out.record
@@ -145,7 +146,7 @@ def test_probe_runs_through_the_daemon_and_ends_safe() -> None:
 
 def test_stale_sensors_during_the_probe_hold_zero_amps_whatever_the_pattern() -> None:
     config = _sim_config()
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     stale_from, stale_to = 2000, 2400
 
     def hook(tick: int) -> None:

@@ -21,6 +21,7 @@ from drivers.sim import SimBackend
 from seatctl.cli import main
 from seatctl.config import load_config
 from seatctl.metrics.summary import METRIC_KEYS
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.loop import RunResult, run_daemon
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -36,7 +37,7 @@ def _record(path: Path, duration_s: float, stale: tuple[int, int] | None = None)
             "runtime.clock=virtual",
         ],
     )
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
 
     def hook(tick: int) -> None:
         if stale is not None and tick == stale[0]:

@@ -59,12 +59,12 @@ def built(monkeypatch: pytest.MonkeyPatch) -> list[str]:
         calls.append(config.backend.name)
         return real_open(config, **options)
 
-    def from_config(cls: type[SimBackend], config: Any, **options: Any) -> SimBackend:
-        calls.append("sim.from_config")
+    def from_context(cls: type[SimBackend], context: Any, **options: Any) -> SimBackend:
+        calls.append("sim.from_context")
         raise AssertionError("the sim backend was built despite a bad config")
 
     monkeypatch.setattr(seatctl.runtime.loop, "open_backend", open_backend)
-    monkeypatch.setattr(SimBackend, "from_config", classmethod(from_config))
+    monkeypatch.setattr(SimBackend, "from_context", classmethod(from_context))
     return calls
 
 
@@ -118,4 +118,4 @@ def test_the_build_probe_sees_a_good_config_build_the_backend(
     code = main(["run", "--backend", "sim", "--duration", "0.1"])
     capsys.readouterr()
     assert code == 1
-    assert built == ["sim", "sim.from_config"]
+    assert built == ["sim", "sim.from_context"]

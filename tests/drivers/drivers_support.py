@@ -23,6 +23,7 @@ from drivers.serial_board import SerialBackend
 from drivers.udp import UdpBackend
 from hal import Backend
 from seatctl.config import Config, load_config
+from seatctl.runtime.backends import context_for
 
 HERE = Path(__file__).parent
 HOST_WRITER = HERE / "host_writer.py"
@@ -81,20 +82,25 @@ def running_link(kind: str, *overrides: str, channel: str = "drv-test") -> Itera
         host_port, target_port = free_udp_port(), free_udp_port()
         config = rig_config(*base, f"backend.udp.bind=127.0.0.1:{host_port}",
                             f"backend.udp.peer=127.0.0.1:{target_port}")  # fmt: skip
-        fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port), log)
-        backend = UdpBackend.from_config(config)
+        fake = FakeTarget(
+            context_for(FakeTarget, config),
+            ("127.0.0.1", target_port),
+            ("127.0.0.1", host_port),
+            log,
+        )
+        backend = UdpBackend.from_context(context_for(UdpBackend, config))
     elif kind == "can":
         config = rig_config(*base, "backend.can.interface=virtual",
                             f"backend.can.channel={channel}")  # fmt: skip
         board_bus = can.Bus(interface="virtual", channel=channel)
-        fake = FakeCanBoard(config, board_bus, log)
-        backend = CanBackend.from_config(config)
+        fake = FakeCanBoard(context_for(FakeCanBoard, config), board_bus, log)
+        backend = CanBackend.from_context(context_for(CanBackend, config))
         extra_close = board_bus.shutdown
     elif kind == "serial":
         config = rig_config(*base)
-        fake = FakeSerialBoard(config, log)
+        fake = FakeSerialBoard(context_for(FakeSerialBoard, config), log)
         config = rig_config(*base, f"backend.serial.port={fake.port_path}")
-        backend = SerialBackend.from_config(config)
+        backend = SerialBackend.from_context(context_for(SerialBackend, config))
     else:  # pragma: no cover
         raise ValueError(kind)
     fake.start()

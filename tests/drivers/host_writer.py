@@ -9,8 +9,8 @@ from __future__ import annotations
 import sys
 import time
 
-from hal import backend_class
 from seatctl.config import load_config
+from seatctl.runtime.backends import open_backend
 
 CURRENT_A = 1.5
 PERIOD_S = 0.001
@@ -24,7 +24,7 @@ def main(overrides: list[str]) -> None:
     config = load_config(
         None, ["runtime.pacing=clock", "backend.amplifier.status_timeout_s=0.05", *overrides]
     )
-    backend = backend_class(config.backend.name).from_config(config)
+    backend = open_backend(config)
     backend.open()
     backend.current.enable()
     deadline = time.monotonic()

@@ -12,6 +12,7 @@ from drivers_support import rig_config
 from drivers.can import CanBackend
 from drivers.can_protocol import BoardCodec, SensorFrame, Setpoint
 from hal import HalConnectionError
+from seatctl.runtime.backends import context_for
 
 
 @pytest.fixture
@@ -55,15 +56,17 @@ def test_v_max_beyond_the_dbc_range_is_a_configuration_error() -> None:
     from hal import HalConfigurationError
 
     with pytest.raises(HalConfigurationError, match="v_max"):
-        CanBackend.from_config(rig_config("backend.amplifier.v_max=12.0"))
+        CanBackend.from_context(context_for(CanBackend, rig_config("backend.amplifier.v_max=12.0")))
     with pytest.raises(HalConfigurationError, match="v_min"):
-        CanBackend.from_config(rig_config("backend.amplifier.v_min=-12.0"))
+        CanBackend.from_context(
+            context_for(CanBackend, rig_config("backend.amplifier.v_min=-12.0"))
+        )
 
 
 def _open(channel: str) -> tuple[CanBackend, can.BusABC]:
-    backend = CanBackend.from_config(rig_config(
+    backend = CanBackend.from_context(context_for(CanBackend, rig_config(
         "backend.can.interface=virtual", f"backend.can.channel={channel}",
-        "runtime.pacing=clock"))  # fmt: skip
+        "runtime.pacing=clock")))  # fmt: skip
     backend.open()
     return backend, can.Bus(interface="virtual", channel=channel)
 

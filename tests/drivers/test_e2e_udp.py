@@ -131,6 +131,7 @@ def test_lockstep_loop_over_udp_reproduces_the_virtual_clock_simulation() -> Non
     from drivers.fakes.target import FakeTarget
     from drivers.udp import UdpBackend
     from seatctl.config import load_config
+    from seatctl.runtime.backends import context_for
     from seatctl.runtime.loop import run_daemon
 
     host_port, target_port = free_udp_port(), free_udp_port()
@@ -138,10 +139,10 @@ def test_lockstep_loop_over_udp_reproduces_the_virtual_clock_simulation() -> Non
             "runtime.clock=virtual"]  # fmt: skip
     config = load_config(RIG, [*case, f"backend.udp.bind=127.0.0.1:{host_port}",
                                f"backend.udp.peer=127.0.0.1:{target_port}"])  # fmt: skip
-    fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port),
-                      EventLog(keep=False))  # fmt: skip
+    fake = FakeTarget(context_for(FakeTarget, config), ("127.0.0.1", target_port),
+                      ("127.0.0.1", host_port), EventLog(keep=False))  # fmt: skip
     fake.open()
-    backend = UdpBackend.from_config(config)
+    backend = UdpBackend.from_context(context_for(UdpBackend, config))
     backend._sensors = _LockstepPort(backend.udp_sensors, fake)  # type: ignore[assignment]
     try:
         udp = run_daemon(config, duration_s=10.0, backend=backend, handle_signals=False)

@@ -22,6 +22,7 @@ from drivers.udp_protocol import (
     decode_sensor,
     pack_command,
 )
+from seatctl.runtime.backends import context_for
 
 N_DATAGRAMS = 12_000
 
@@ -32,8 +33,8 @@ def test_fuzzed_commands_are_counted_by_reason_and_never_applied() -> None:
     intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     intruder.bind(("127.0.0.1", 0))
     target_port = free_udp_port()
-    fake = FakeTarget(rig_config(), ("127.0.0.1", target_port), host.getsockname(),
-                      EventLog(keep=False))  # fmt: skip
+    fake = FakeTarget(context_for(FakeTarget, rig_config()), ("127.0.0.1", target_port),
+                      host.getsockname(), EventLog(keep=False))  # fmt: skip
     fake.open()
     fake.command_sequence.resync_after_s = math.inf
     gen = Generator(seed=7, expected_type=2)
@@ -73,8 +74,8 @@ def test_an_authenticated_fake_target_applies_only_tagged_commands() -> None:
     host = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     host.bind(("127.0.0.1", 0))
     key = LinkKey(os.urandom(32))
-    fake = FakeTarget(rig_config(), ("127.0.0.1", 0), host.getsockname(), EventLog(keep=False),
-                      key=key)  # fmt: skip
+    fake = FakeTarget(context_for(FakeTarget, rig_config()), ("127.0.0.1", 0),
+                      host.getsockname(), EventLog(keep=False), key=key)  # fmt: skip
     target = fake.open()
     try:
 

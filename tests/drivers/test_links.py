@@ -28,6 +28,7 @@ from drivers.fakes.serial_board import FakeSerialBoard
 from drivers.fakes.socketcand import SocketcandServer
 from drivers.opa549 import AmplifierPort
 from hal import SampleStatus
+from seatctl.runtime.backends import context_for
 
 PERIOD_S = 0.001
 
@@ -146,7 +147,7 @@ def test_kill_9_of_the_host_drops_the_can_board_to_zero_within_50_ms() -> None:
     config = rig_config()
     board_bus = can.Bus(interface="virtual", channel=channel)
     log = EventLog()
-    board = FakeCanBoard(config, board_bus, log)
+    board = FakeCanBoard(context_for(FakeCanBoard, config), board_bus, log)
     server = SocketcandServer(channel)
     server.start()
     board.start()
@@ -165,7 +166,7 @@ def test_kill_9_of_the_host_drops_the_can_board_to_zero_within_50_ms() -> None:
 
 def test_kill_9_of_the_host_drops_the_serial_board_to_zero_within_50_ms() -> None:
     log = EventLog()
-    board = FakeSerialBoard(rig_config(), log)
+    board = FakeSerialBoard(context_for(FakeSerialBoard, rig_config()), log)
     board.start()
     try:
         t_kill = _kill_host(["backend.name=serial", f"backend.serial.port={board.port_path}"])

@@ -7,14 +7,13 @@ from typing import Any
 
 import pytest
 
-from drivers.opa549 import OPA549, AmplifierPort
-from hal import HalConnectionError, SampleStatus
-from seatctl.config import AmplifierConfig, build_section
-from seatctl.errors import ConfigError
+from drivers.opa549 import OPA549, AmplifierPort, AmplifierSettings
+from hal import HalConnectionError, SampleStatus, SettingsError
+from hal.settings import from_mapping
 
 
-def _amp(**fields: Any) -> AmplifierConfig:
-    return build_section(AmplifierConfig, fields, "backend.amplifier")
+def _amp(**fields: Any) -> AmplifierSettings:
+    return from_mapping(AmplifierSettings, fields, "backend.amplifier")
 
 
 class RecordingLink:
@@ -85,13 +84,13 @@ def test_an_offset_outside_the_dac_range_is_refused_with_the_current_it_would_ma
 ) -> None:
     # A dropped decimal point (-0.15 -> -15): 0 A would need -15 V, the DAC stops at -10 V,
     # and -10 V makes 0.5 A/V * 5 V = 2.5 A.
-    with pytest.raises(ConfigError, match=r"backend\.amplifier\.offset_v") as err:
+    with pytest.raises(SettingsError, match=r"backend\.amplifier\.offset_v") as err:
         OPA549(_amp(offset_v=offset_v))
     assert makes in str(err.value) and "-10..10 V" in str(err.value)
 
 
 def test_a_dac_that_cannot_reach_i_max_is_refused() -> None:
-    with pytest.raises(ConfigError, match=r"backend\.amplifier\.v_max") as err:
+    with pytest.raises(SettingsError, match=r"backend\.amplifier\.v_max") as err:
         OPA549(_amp(transconductance_a_v=0.1, offset_v=0.0, v_max=10.0))
     assert "1 A" in str(err.value) and ">= 20 V" in str(err.value)
     OPA549(_amp(transconductance_a_v=0.1, offset_v=0.0, v_max=10.0), i_max_a=1.0)

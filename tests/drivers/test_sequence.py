@@ -8,7 +8,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers.can_protocol import seq16_step
 from drivers.sequence import (
     MAX_ADVANCE,
     MAX_JUMP,
@@ -16,6 +15,7 @@ from drivers.sequence import (
     RESYNC_RUN,
     SequenceTracker,
     Verdict,
+    seq16_step,
 )
 from drivers.udp import seq32_step
 from drivers.udp_protocol import Reject

@@ -24,6 +24,7 @@ from drivers.serial_protocol import (
     pack_setpoint,
 )
 from hal import HalConnectionError
+from seatctl.runtime.backends import context_for
 
 
 def test_crc16_is_ccitt_false() -> None:
@@ -59,9 +60,9 @@ def test_decoder_refuses_the_other_direction() -> None:
 
 @pytest.fixture
 def board_and_backend() -> Iterator[tuple[FakeSerialBoard, SerialBackend]]:
-    board = FakeSerialBoard(rig_config(), EventLog())
-    backend = SerialBackend.from_config(rig_config(
-        f"backend.serial.port={board.port_path}", "runtime.pacing=input"))  # fmt: skip
+    board = FakeSerialBoard(context_for(FakeSerialBoard, rig_config()), EventLog())
+    backend = SerialBackend.from_context(context_for(SerialBackend, rig_config(
+        f"backend.serial.port={board.port_path}", "runtime.pacing=input")))  # fmt: skip
     backend.open()
     yield board, backend
     backend.close()
@@ -108,8 +109,10 @@ def test_disconnected_port_raises_and_safe_never_does(
 
 
 def test_write_on_a_lost_port_raises_before_any_read() -> None:
-    board = FakeSerialBoard(rig_config(), EventLog())
-    backend = SerialBackend.from_config(rig_config(f"backend.serial.port={board.port_path}"))
+    board = FakeSerialBoard(context_for(FakeSerialBoard, rig_config()), EventLog())
+    backend = SerialBackend.from_context(
+        context_for(SerialBackend, rig_config(f"backend.serial.port={board.port_path}"))
+    )
     backend.open()
     backend.current.enable()
     board.disconnect()

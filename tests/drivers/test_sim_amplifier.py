@@ -15,6 +15,7 @@ import pytest
 
 from drivers.sim import APPLIED_LOG_ENV, SimBackend
 from seatctl.config import load_config
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.loop import run_daemon
 
 FAULT_AT, RESUME_AT, TICKS = 300, 350, 600
@@ -27,7 +28,7 @@ def test_sim_amplifier_reports_and_logs_es_low_while_the_watchdog_is_latched(
     monkeypatch.setenv(APPLIED_LOG_ENV, str(log_path))
     config = load_config(None, ["controller.name=passive", "controller.passive_current_a=1.0",
                                 "excitation.name=harmonic", "runtime.clock=virtual"])  # fmt: skip
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     port = backend.current
     written: list[float] = []
     enabled: list[bool] = []

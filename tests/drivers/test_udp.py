@@ -32,6 +32,7 @@ from drivers.udp_protocol import (
 )
 from hal import HalConfigurationError, HalConnectionError, SampleStatus
 from seatctl.config import load_config
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
 
 N_DATAGRAMS = 12_000
@@ -50,7 +51,7 @@ class Rig:
         self.config = load_config(None, [
             "backend.udp.bind=127.0.0.1:0", f"backend.udp.peer=127.0.0.1:{target_port}",
             f"runtime.pacing={pacing}"])  # fmt: skip
-        self.backend = UdpBackend.from_config(self.config)
+        self.backend = UdpBackend.from_context(context_for(UdpBackend, self.config))
         self.backend.open()
         self.host = self.backend.local_address
 
@@ -207,7 +208,7 @@ def test_command_packet_carries_volts_flags_trips_and_echo(rig: Rig) -> None:
 def test_bad_address_is_a_configuration_error() -> None:
     config = load_config(None, ["backend.udp.peer=nonsense"])
     with pytest.raises(HalConfigurationError, match=r"backend\.udp\.peer"):
-        UdpBackend.from_config(config)
+        UdpBackend.from_context(context_for(UdpBackend, config))
 
 
 def test_read_returns_none_within_the_timeout_when_packets_stop() -> None:
@@ -247,7 +248,7 @@ def test_stale_packets_reach_zero_amps_through_the_watchdog_at_their_age() -> No
     params = watchdog_params(config.watchdog)
     state = new_watchdog_state()
     ages = []
-    with UdpBackend.from_config(config) as backend:
+    with UdpBackend.from_context(context_for(UdpBackend, config)) as backend:
         for seq in range(1, 40):  # 39 fresh ticks arm the watchdog (re-arm needs 20)
             target.sendto(pack_sensor(SensorPacket(seq, 0, 0.1, 0.1, 0.001, 0.0, 0)),
                           ("127.0.0.1", host_port))  # fmt: skip
@@ -301,7 +302,7 @@ def test_a_refused_bind_closes_without_a_safe_setpoint_warning() -> None:
         holder.bind(("127.0.0.1", 0))
         port = holder.getsockname()[1]
         config = load_config(None, [f"backend.udp.bind=127.0.0.1:{port}"])
-        backend = UdpBackend.from_config(config)
+        backend = UdpBackend.from_context(context_for(UdpBackend, config))
         with structlog.testing.capture_logs() as logs:
             with pytest.raises(HalConnectionError, match="Address already in use"):
                 backend.open()
@@ -339,7 +340,7 @@ def test_an_authenticated_backend_hears_only_tagged_packets_and_tags_its_own(
         f"backend.udp.auth_key_file={key_file}"])  # fmt: skip
     key, wrong = LinkKey(secret), LinkKey(os.urandom(32))
     try:
-        with UdpBackend.from_config(config) as backend:
+        with UdpBackend.from_context(context_for(UdpBackend, config)) as backend:
             host = backend.local_address
             target.sendto(pack_sensor(SensorPacket(1, 0, 20.0, 0.0, 0.0, 0.0, 0)), host)
             target.sendto(pack_sensor(SensorPacket(2, 0, 20.0, 0.0, 0.0, 0.0, 0), wrong), host)

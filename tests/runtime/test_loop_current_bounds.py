@@ -27,6 +27,7 @@ from hal import Sample
 from seatctl.cli import main
 from seatctl.config import I_MAX_HARD_LIMIT_A, Config, load_config
 from seatctl.errors import ConfigError
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import ControlDaemon, StopFlag
 from seatctl.runtime.watchdog import trip_counts
@@ -86,7 +87,7 @@ def test_daemon_writes_bounded_current_for_any_controller_output(
     outputs: list[float], i_max_a: float
 ) -> None:
     config = _config("passive", i_max_a)
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     written = _capture(backend)
     daemon = ControlDaemon(config, backend, clock=VirtualClock())
     stop = StopFlag()
@@ -133,7 +134,7 @@ def test_daemon_writes_bounded_current_for_any_sensor_values(
     values: list[tuple[float, float, float]], controller: str
 ) -> None:
     config = _config(controller, 2.0)
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     sensors = ArbitrarySensors(backend, values)
     backend._sensors = sensors
     written = _capture(backend)
@@ -171,7 +172,7 @@ def test_config_file_asking_more_than_two_amps_exits_2(
 def test_forced_outputs_reach_the_driver_clamped() -> None:
     # The forcing above is real: these outputs arrive at the port as the law says.
     config = _config("passive", 1.5)
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     written = _capture(backend)
     daemon = ControlDaemon(config, backend, clock=VirtualClock())
     daemon.activate()

@@ -15,6 +15,7 @@ from loop_drill_support import FAULT_AT, PASSIVE_A, LoopWrites, passive_config
 
 from drivers.sim import SimBackend
 from seatctl.config import Config
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import RunResult, run_daemon
 
@@ -25,7 +26,7 @@ def _drill(
     hook: Callable[[SimBackend, int], None],
     clock: VirtualClock | None = None,
 ) -> tuple[RunResult, list[float]]:
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     writes = LoopWrites(backend)
 
     def tick_hook(tick: int) -> None:

@@ -16,6 +16,7 @@ from seatctl.control.estimator import (
     estimator_params,
     new_estimator_state,
 )
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import StopFlag, run_daemon
 from seatctl.runtime.tick import control_tick
@@ -86,7 +87,7 @@ def test_compute_longer_than_a_period_every_tick_reaches_the_overrun_trip() -> N
     overrides = ["controller.name=passive", "controller.passive_current_a=1.0",
                  "runtime.clock=virtual", "estimator.offset_window_s=0.01"]  # fmt: skip
     config = load_config(None, overrides)
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     clock = VirtualClock()
     slow = _SlowWrite(backend, clock, 1.5 * config.runtime.period_s)
     result = run_daemon(config, duration_s=0.05, backend=backend, clock=clock,
@@ -101,7 +102,7 @@ def test_compute_longer_than_a_period_every_tick_reaches_the_overrun_trip() -> N
 def test_a_stop_during_activation_never_enables_the_amplifier() -> None:
     config = load_config(None, ["runtime.clock=virtual", "controller.name=passive",
                                 "controller.passive_current_a=1.0"])  # fmt: skip
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     enabled: list[bool] = []
     original = backend.current.enable
 
@@ -121,7 +122,7 @@ def test_a_stop_during_activation_never_enables_the_amplifier() -> None:
 
 def test_sample_dataclass_is_what_the_sim_backend_hands_out() -> None:
     config = load_config(None, [])
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     sample = backend.sensors.read(0.0)
     assert isinstance(sample, Sample)
     assert backend.sensors.read(0.0) is None  # never the same sample twice
@@ -131,7 +132,7 @@ def test_samples_flagged_faulty_by_their_source_force_zero_current() -> None:
     overrides = ["controller.name=passive", "controller.passive_current_a=1.0",
                  "runtime.clock=virtual"]  # fmt: skip
     config = load_config(None, overrides)
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     writes: list[float] = []
     original = backend.current.write
 

@@ -22,6 +22,7 @@ from seatctl.config import Config, load_config
 from seatctl.control.controller import Controller
 from seatctl.control.estimator import estimator_finish_calibration, new_estimator_state
 from seatctl.errors import ConfigError
+from seatctl.runtime.backends import context_for
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import RunResult, run_daemon
 from seatctl.runtime.scheduler import Scheduler
@@ -39,7 +40,7 @@ def _run(
     hook: Callable[[SimBackend, VirtualClock, int], None],
     backend: SimBackend | None = None,
 ) -> tuple[RunResult, list[float]]:
-    backend = backend or SimBackend.from_config(config)
+    backend = backend or SimBackend.from_context(context_for(SimBackend, config))
     clock = VirtualClock()
     writes = LoopWrites(backend)
     result = run_daemon(
@@ -79,7 +80,7 @@ def test_time_jump_while_asleep_is_a_stall_with_zero_amps_at_once() -> None:
 def test_time_jump_between_read_and_write_never_writes_the_old_command() -> None:
     # Stopped after the sample was read: the command computed from it is now 2 s old.
     config = passive_config()
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     armed: list[VirtualClock] = []
     status = backend.current.status
 
@@ -156,7 +157,7 @@ class _SequenceRewriter(SensorPort):
 
 def _input_paced_run(rewrite: Callable[[int], int]) -> RunResult:
     config = passive_config("runtime.pacing=input")
-    backend = SimBackend.from_config(config)
+    backend = SimBackend.from_context(context_for(SimBackend, config))
     port = _SequenceRewriter(backend.sensors, rewrite)
     backend._sensors = port  # type: ignore[assignment]
     return run_daemon(config, duration_s=0.6, backend=backend, handle_signals=False)
@@ -233,7 +234,7 @@ def test_restart_after_stall_latches_and_restarts_law_and_filters() -> None:
 
 
 def test_discard_pending_reads_until_nothing_is_left() -> None:
-    backend = SimBackend.from_config(passive_config())
+    backend = SimBackend.from_context(context_for(SimBackend, passive_config()))
     assert backend.sensors.discard_pending() == 1  # the sample of this tick
     assert backend.sensors.read(0.0) is None
     backend.current.write(0.0)
