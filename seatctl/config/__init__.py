@@ -8,16 +8,12 @@ to it through :mod:`seatctl.config.checks` by the layer that owns them.
 from __future__ import annotations
 
 from seatctl.config.schema import (
-    AMPLIFIER_VOLTS_LIMIT_V,
     CONTROLLERS,
     DEFAULT_CONFIG_NAME,
     EXCITATIONS,
     I_MAX_HARD_LIMIT_A,
-    TRANSCONDUCTANCE_MAX_A_V,
-    AmplifierConfig,
     BackendConfig,
     BoundConfig,
-    CanConfig,
     Config,
     ControllerConfig,
     DamperConfig,
@@ -29,9 +25,7 @@ from seatctl.config.schema import (
     RecorderConfig,
     RuntimeConfig,
     SensorsConfig,
-    SerialConfig,
     SpringConfig,
-    UdpConfig,
     WatchdogConfig,
     apply_override,
     build_section,
@@ -50,16 +44,12 @@ from seatctl.config.schema import (
 )
 
 __all__ = [
-    "AMPLIFIER_VOLTS_LIMIT_V",
     "CONTROLLERS",
     "DEFAULT_CONFIG_NAME",
     "EXCITATIONS",
     "I_MAX_HARD_LIMIT_A",
-    "TRANSCONDUCTANCE_MAX_A_V",
-    "AmplifierConfig",
     "BackendConfig",
     "BoundConfig",
-    "CanConfig",
     "Config",
     "ControllerConfig",
     "DamperConfig",
@@ -71,9 +61,7 @@ __all__ = [
     "RecorderConfig",
     "RuntimeConfig",
     "SensorsConfig",
-    "SerialConfig",
     "SpringConfig",
-    "UdpConfig",
     "WatchdogConfig",
     "apply_override",
     "build_section",

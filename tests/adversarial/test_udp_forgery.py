@@ -36,9 +36,10 @@ from seatctl_children import free_udp_port
 from drivers.fakes.far_end import EventLog
 from drivers.fakes.target import FakeTarget
 from drivers.link_key import LinkKey, load_key_file
-from drivers.speedgoat_protocol import SensorPacket, pack_sensor
+from drivers.udp_protocol import SensorPacket, pack_sensor
 from seatctl.config import load_config
 from seatctl.io.recording import read_recording
+from seatctl.runtime.backends import context_for
 
 REPO = Path(__file__).resolve().parents[2]
 RIG = REPO / "configs" / "rig-udp.yaml"
@@ -108,8 +109,8 @@ def link(tmp_path: Path, key_file: Path | None = None) -> Iterator[Session]:
         overrides.append(f"backend.udp.auth_key_file={key_file}")
     config = load_config(RIG, overrides)
     key = None if key_file is None else load_key_file(str(key_file), "test key")
-    fake = FakeTarget(config, ("127.0.0.1", target_port), ("127.0.0.1", host_port),
-                      EventLog(keep=False), key=key)  # fmt: skip
+    fake = FakeTarget(context_for(FakeTarget, config), ("127.0.0.1", target_port),
+                      ("127.0.0.1", host_port), EventLog(keep=False), key=key)  # fmt: skip
     fake.start()
     record = tmp_path / "run.h5"
     sets = [arg for o in overrides for arg in ("--set", o)]
