@@ -38,7 +38,8 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
+
+from seatctl.metrics.sos import sosfilt
 
 #: Butterworth quality factor of the band-limiting filters.
 Q1 = 1.0 / math.sqrt(2.0)
@@ -144,14 +145,22 @@ def wk_magnitude(f_hz: ArrayLike) -> NDArray[np.float64]:
     return np.abs(wk_response(f_hz))
 
 
+def _bilinear_poly(c: tuple[float, float, float], k: float) -> NDArray[np.float64]:
+    # c2 s² + c1 s + c0 with s = k (1 - z⁻¹)/(1 + z⁻¹), times (1 + z⁻¹)², in powers of z⁻¹.
+    c2k, c1k, c0 = c[0] * k * k, c[1] * k, c[2]
+    return np.array([c2k + c1k + c0, 2.0 * (c0 - c2k), c2k - c1k + c0])
+
+
 def _bilinear_prewarped(
     section: AnalogSection, fs_hz: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    # s = k (z - 1)/(z + 1) with k chosen so the corner maps onto itself.
+    # s = k (z - 1)/(z + 1) with k chosen so the corner maps onto itself; written out
+    # rather than taken from scipy.signal.bilinear, whose import costs every metrics
+    # command more than half a second.
     wc = _w(section.corner_hz)
     k = wc / math.tan(wc / (2.0 * fs_hz))
-    bz, az = signal.bilinear(section.b, section.a, fs=k / 2.0)
-    return np.asarray(bz, dtype=float), np.asarray(az, dtype=float)
+    az = _bilinear_poly(section.a, k)
+    return _bilinear_poly(section.b, k) / az[0], az / az[0]
 
 
 def _magnitude_matched(
@@ -204,7 +213,7 @@ def _wk_sos_cached(fs_hz: float) -> tuple[tuple[float, ...], ...]:
 
 
 def wk_sos(fs_hz: float) -> NDArray[np.float64]:
-    """Digital Wk weighting filter as second-order sections for ``scipy.signal.sosfilt``.
+    """Digital Wk weighting filter as second-order sections (``scipy.signal.sosfilt`` layout).
 
     Implements ISO 2631-1:1997, Annex A (Wk) per section; see the module docstring for
     the discretisation and its measured accuracy.
@@ -228,8 +237,9 @@ def wk_sos(fs_hz: float) -> NDArray[np.float64]:
 def apply_wk(acc: ArrayLike, fs_hz: float) -> NDArray[np.float64]:
     """Frequency-weight an acceleration with Wk (ISO 2631-1:1997, 6.4 and Annex A).
 
-    The filter is causal (``sosfilt`` from rest), as the standard's weighting is: the
-    start-up transient belongs to the first seconds, which the evaluation window skips.
+    The filter is causal (:func:`seatctl.metrics.sos.sosfilt` from rest), as the
+    standard's weighting is: the start-up transient belongs to the first seconds, which
+    the evaluation window skips.
 
     Parameters
     ----------
@@ -244,4 +254,4 @@ def apply_wk(acc: ArrayLike, fs_hz: float) -> NDArray[np.float64]:
         Weighted acceleration a_w in m/s², same length.
     """
     x = np.asarray(acc, dtype=float)
-    return np.asarray(signal.sosfilt(wk_sos(fs_hz), x))
+    return sosfilt(wk_sos(fs_hz), x)

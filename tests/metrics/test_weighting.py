@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from seatctl.metrics.weighting import apply_wk, wk_magnitude, wk_sos
+from seatctl.metrics.weighting import apply_wk, wk_analog_sections, wk_magnitude, wk_sos
 
 # ISO 2631-1:1997 Table 3, Wk column, factor × 1000 (as quoted in DESIGN §7).
 TABLE_3_WK = {
@@ -59,6 +59,47 @@ def test_weighted_sine_settles_to_table_gain() -> None:
     # 4 Hz: Table 3 gives 0.967; the last 10 s are far past the 0.4 Hz high-pass transient.
     out = apply_wk(2.0 * np.sin(2 * np.pi * 4.0 * t), fs)[int(10 * fs) :]
     assert np.max(np.abs(out)) == pytest.approx(2.0 * 0.967, rel=0.01)
+
+
+def _scipy_designed_sos(fs_hz: float) -> np.ndarray:
+    """Wk sections with the bilinear ones designed by scipy.signal, as the code used to."""
+    rows = []
+    for section, row in zip(wk_analog_sections(), wk_sos(fs_hz), strict=True):
+        if section.matched or section.corner_hz >= 0.25 * fs_hz:
+            rows.append(row)  # magnitude-matched: never went through scipy.signal
+            continue
+        wc = 2.0 * np.pi * section.corner_hz
+        k = wc / np.tan(wc / (2.0 * fs_hz))
+        bz, az = signal.bilinear(section.b, section.a, fs=k / 2.0)
+        rows.append(np.concatenate([bz / az[0], az / az[0]]))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("fs_hz", [100.0, 500.0, 1000.0, 2000.0, 10000.0, 44100.0])
+def test_closed_form_bilinear_equals_scipy_signal_bilinear(fs_hz: float) -> None:
+    np.testing.assert_allclose(wk_sos(fs_hz), _scipy_designed_sos(fs_hz), rtol=0, atol=1e-10)
+
+
+def test_every_section_is_prewarped_at_its_corner() -> None:
+    # Independent of any design routine: each bilinear section's digital response at its
+    # corner equals the analog section's there (that is what pre-warping means).
+    fs = 1000.0
+    for section, row in zip(wk_analog_sections(), wk_sos(fs), strict=True):
+        if section.matched:
+            continue
+        _, h = signal.sosfreqz(row[None, :], worN=[section.corner_hz], fs=fs)
+        s = 2j * np.pi * section.corner_hz
+        analog = np.polyval(section.b, s) / np.polyval(section.a, s)
+        # 1e-9: the 0.4 Hz high-pass evaluated at its corner loses digits to its poles,
+        # which sit within 0.2 % of z = 1.
+        assert abs(h[0] - analog) < 1e-9 * abs(analog), section.name
+
+
+def test_digital_filter_at_1khz_matches_table_3_within_a_quarter_per_cent() -> None:
+    _, h = signal.sosfreqz(wk_sos(1000.0), worN=FREQS, fs=1000.0)
+    deviation = np.abs(h) / TABLE - 1.0
+    # Table 3 rounds to three digits, so 1/418 (0.24 %) is the table's own resolution.
+    assert np.max(np.abs(deviation)) < 0.0025
 
 
 def test_invalid_sample_rate_is_refused() -> None:
