@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -90,6 +89,10 @@ def transmissibility(
     nperseg = base.size if segment_s is None else min(base.size, max(8, round(segment_s * fs_hz)))
     noverlap = int(overlap * nperseg)
     opts = {"fs": fs_hz, "window": "hann", "nperseg": nperseg, "noverlap": noverlap}
+    # Imported here: scipy.signal costs 0.6-0.7 s at import, which every command that
+    # imports seatctl.metrics but never asks for a transmissibility would pay.
+    from scipy import signal
+
     freq, g_bb = signal.welch(base, **opts)
     _, g_ss = signal.welch(seat, **opts)
     # scipy's csd(x, y) averages conj(X)·Y: the base-to-seat cross-spectrum H1 needs.
