@@ -5,8 +5,12 @@ magnitude responses and an unweighted r.m.s. target measured over 0.89 Hz to the
 upper band edge. The synthesis:
 
 1. complex Gaussian coefficients (Rayleigh amplitude, uniform phase) shaped by
-   ``sqrt(PSD)`` on the FFT grid of the record, seeded by ``numpy.random.default_rng``
-   — the samples are a stationary Gaussian process with that PSD;
+   ``sqrt(PSD)`` on the FFT grid of a periodic record at least as long as the signal,
+   seeded by ``numpy.random.default_rng`` — the samples are a stationary Gaussian
+   process with that PSD. The record's length is the next fast FFT length
+   (:func:`fast_fft_len`) and the signal its first N + 1 samples: any window of a
+   stationary process has the same statistics, and an FFT on a length with a large
+   prime factor (310 s at 1 kHz is 41 x 7561 samples) is 20 times slower;
 2. displacement and velocity by frequency-domain integration, bins below 0.5 Hz removed
    so the displacement does not drift (:func:`kinematics_from_spectrum`);
 3. a cosine taper of ``taper_s`` at each end, applied to the displacement with exact
@@ -31,6 +35,7 @@ from seatctl.excitation.signal import (
     BaseMotion,
     FloatArray,
     apply_end_taper,
+    fast_fft_len,
     kinematics_from_spectrum,
     sample_count,
 )
@@ -118,6 +123,11 @@ def target_psd(spectral_class: SpectralClass, f_hz: ArrayLike) -> FloatArray:
 def band_rms(acc: FloatArray, period_s: float, low_hz: float, high_hz: float) -> float:
     """R.m.s. of ``acc`` restricted to ``low_hz <= f <= high_hz`` (Parseval on its FFT).
 
+    The FFT is taken on ``acc`` zero-padded to the next fast length
+    (:func:`fast_fft_len`): a finer grid over the same spectrum, whose squared magnitudes
+    still sum to the record's energy, so the band's share is the same up to the
+    leakage at its edges.
+
     Parameters
     ----------
     acc
@@ -133,15 +143,17 @@ def band_rms(acc: FloatArray, period_s: float, low_hz: float, high_hz: float) ->
         [m/s^2]; equals the plain r.m.s. when the band covers 0 to Nyquist.
     """
     n = acc.size
-    spectrum = np.fft.rfft(acc)
-    freqs = np.fft.rfftfreq(n, d=period_s)
+    n_fft = fast_fft_len(n)
+    spectrum = np.fft.rfft(acc, n=n_fft)
+    freqs = np.fft.rfftfreq(n_fft, d=period_s)
     # One-sided power: bins with a mirror image count twice (not DC, not an even Nyquist).
     weight = np.full(freqs.size, 2.0)
     weight[0] = 1.0
-    if n % 2 == 0:
+    if n_fft % 2 == 0:
         weight[-1] = 1.0
     inside = (freqs >= low_hz) & (freqs <= high_hz)
-    power = np.sum(weight[inside] * np.abs(spectrum[inside]) ** 2) / n**2
+    # Parseval on the padded grid: sum |X_k|^2 = n_fft * sum x^2; the mean is over n.
+    power = np.sum(weight[inside] * np.abs(spectrum[inside]) ** 2) / (n_fft * n)
     return float(np.sqrt(power))
 
 
@@ -186,13 +198,14 @@ def iso7096(
     else:
         cls = spectral_class
     n = sample_count(duration_s, period_s) + 1
-    freqs = np.fft.rfftfreq(n, d=period_s)
+    n_fft = fast_fft_len(n)
+    freqs = np.fft.rfftfreq(n_fft, d=period_s)
     rng = np.random.default_rng(seed)
     draws = rng.standard_normal((2, freqs.size))
     # Overall level is irrelevant here: step 4 rescales to the target r.m.s.
     spectrum = np.sqrt(shape(cls, freqs)) * (draws[0] + 1j * draws[1])
-    z, zd, zdd = kinematics_from_spectrum(spectrum, n, period_s, highpass_hz)
-    z, zd, zdd = apply_end_taper(z, zd, zdd, taper_s, period_s)
+    z, zd, zdd = kinematics_from_spectrum(spectrum, n_fft, period_s, highpass_hz)
+    z, zd, zdd = apply_end_taper(z[:n], zd[:n], zdd[:n], taper_s, period_s)
     measured = band_rms(zdd, period_s, *cls.band_hz)
     if measured <= 0.0:
         raise ConfigError(

@@ -143,6 +143,40 @@ def sample_times(duration_s: float, period_s: float) -> FloatArray:
     return np.arange(sample_count(duration_s, period_s) + 1, dtype=np.float64) * period_s
 
 
+def fast_fft_len(n: int) -> int:
+    """Smallest length ``>= n`` whose real FFT is fast: ``2^a 3^b 5^c``.
+
+    The same numbers as ``scipy.fft.next_fast_len(n, real=True)``, without importing
+    ``scipy.fft`` (0.12-0.18 s here). numpy's FFT on a length with a large prime factor
+    falls back to a slower algorithm: 310001 = 41 x 7561 samples take 57 ms against
+    3 ms for 311040.
+
+    Parameters
+    ----------
+    n
+        Minimum length, >= 1.
+
+    Returns
+    -------
+    int
+        The fast length.
+    """
+    if n < 1:
+        raise ValueError(f"FFT length must be at least 1, got {n}")
+    best = 1 << (n - 1).bit_length()
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            q = p35
+            while q < n:
+                q *= 2
+            best = min(best, q)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
 def kinematics_from_spectrum(
     acc_spectrum: NDArray[np.complex128],
     n_samples: int,

@@ -70,7 +70,9 @@ def test_table_level_and_rms_target_agree_except_em7() -> None:
 @pytest.mark.parametrize("name", sorted(TABLE))
 def test_band_rms_of_acceleration_meets_class_target(name: str) -> None:
     *_, rms, top = TABLE[name]
-    motion = iso7096(name, 60.0, PERIOD_S, seed=7)
+    # 300 s: over 60 s the Welch estimate below scatters by 1.7 % (sd over 100 seeds),
+    # which put a 3 % tolerance at 1.8 sigma; over 300 s it is 4 sigma.
+    motion = iso7096(name, 300.0, PERIOD_S, seed=7)
     assert fft_band_rms(motion.zdd, 0.89, top) == pytest.approx(rms, rel=0.03)
     # A second estimator: the Welch PSD integrated over the band (leakage at the band
     # edges costs it about a per cent).
@@ -101,13 +103,15 @@ def test_welch_psd_follows_class_shape(name: str) -> None:
 
 
 def test_same_seed_gives_identical_signal_and_different_seed_differs() -> None:
-    a = iso7096("em3", 20.0, PERIOD_S, seed=3)
-    b = iso7096("em3", 20.0, PERIOD_S, seed=3)
-    c = iso7096("em3", 20.0, PERIOD_S, seed=4)
+    a = iso7096("em3", 300.0, PERIOD_S, seed=3)
+    b = iso7096("em3", 300.0, PERIOD_S, seed=3)
+    c = iso7096("em3", 300.0, PERIOD_S, seed=4)
     np.testing.assert_array_equal(a.zdd, b.zdd)
     np.testing.assert_array_equal(a.z, b.z)
     assert np.max(np.abs(a.zdd - c.zdd)) > 0.5
-    # Independent draws: essentially uncorrelated.
+    # Independent draws: essentially uncorrelated. The sample correlation of two
+    # independent records of a band of about 1.5 Hz over T seconds scatters by about
+    # 1 / sqrt(3 T): 0.13 over 20 s, 0.033 over the 300 s used here (0.2 is 6 sigma).
     assert abs(np.corrcoef(a.zdd, c.zdd)[0, 1]) < 0.2
 
 
