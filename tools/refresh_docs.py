@@ -158,9 +158,7 @@ def run_command(command: str) -> str:
     with tempfile.TemporaryDirectory(prefix="refresh-docs-") as tmp:
         argv, out_file = _argv(command, Path(tmp))
         env = {**os.environ, "COLUMNS": HELP_COLUMNS}
-        proc = subprocess.run(
-            argv, cwd=ROOT, env=env, capture_output=True, text=True, check=False
-        )
+        proc = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
             raise CommandError(f"'{command}' exited {proc.returncode}:\n{tail}")
