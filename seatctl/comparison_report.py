@@ -15,6 +15,9 @@ from seatctl.comparison import (
     reduction_pct,
 )
 
+#: Case labels of the headroom table (the paper's random case is EM3).
+_CASE_LABEL = {"random": "em3"}
+
 #: The paper's published simulation numbers (Feng et al. 2025, section 3.3).
 PAPER_TABLE3_BUMP = {  # peak-to-peak acceleration [m/s^2], relative displacement [mm]
     "passive": (2.85, 18.38),
@@ -325,6 +328,8 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("")
 
+    lines += headroom_lines(result)
+
     if plots:
         add("## Figures")
         add("")
@@ -334,6 +339,61 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     report = out_dir / "report.md"
     report.write_text("\n".join(lines), encoding="utf-8")
     return report
+
+
+def headroom_lines(result: ComparisonResult) -> list[str]:
+    """The report's section on the clairvoyant bound and each law's share of the headroom.
+
+    Parameters
+    ----------
+    result
+        A comparison with bounds (:func:`seatctl.comparison.compute_bounds`).
+
+    Returns
+    -------
+    list of str
+        Markdown lines; empty when no bound was computed.
+    """
+    if not result.bounds:
+        return []
+    lines = [
+        "## Against what is possible: the clairvoyant bound",
+        "",
+        "The bound is the best current plan any law could play (`seatctl bound`: it knows "
+        "the true state and the whole future base motion, and plays its plan through the "
+        "same delay and coil lag). The headroom is best constant − bound; a law's share is "
+        "(best constant − law) / (best constant − bound): 100 % is the bound, 0 % the best "
+        "constant current, negative worse than it. FW-RMS [m/s²], 60 s runs.",
+        "",
+        "| case | mass | best constant | its FW-RMS | bound | headroom | "
+        + " | ".join(CONTROLLERS)
+        + " |",
+        "|---|---|---|---|---|---|" + "---|" * len(CONTROLLERS),
+    ]
+    below = 0
+    for b in result.bounds:
+        best = result.best_constant(b.case, "fw_rms", b.mass_kg)
+        best_fw = best.metrics["fw_rms"]
+        cells = []
+        laws = [result.find(b.case, c, b.mass_kg).metrics["fw_rms"] for c in CONTROLLERS]
+        below += b.metrics["fw_rms"] <= min(laws)
+        for c, law in zip(CONTROLLERS, laws, strict=True):
+            share = result.headroom_share(b.case, c, b.mass_kg)
+            share_text = (
+                "–" if share is None or not math.isfinite(share) else f"{100 * share:+.0f} %"
+            )
+            cells.append(f"{_f(law)} ({share_text})")
+        lines.append(
+            f"| {_CASE_LABEL.get(b.case, b.case)} | {b.mass_kg:g} kg | {best.current_a:g} A | "
+            f"{_f(best_fw)} | {_f(b.metrics['fw_rms'])} | "
+            f"{_pct(reduction_pct(b.metrics['fw_rms'], best_fw))} | " + " | ".join(cells) + " |"
+        )
+    lines += [
+        "",
+        f"The bound is at or below every law on {below} of {len(result.bounds)} cases.",
+        "",
+    ]
+    return lines
 
 
 def write_plots(result: ComparisonResult, out_dir: Path) -> list[Path]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Any
 
@@ -32,20 +33,34 @@ def register(sub: Any) -> None:
         help="only the paper's three cases and the mass sweep (no other EM classes)",
     )
     p.add_argument("--no-plots", action="store_true", help="write the report without figures")
+    p.add_argument(
+        "--no-bound",
+        action="store_true",
+        help="leave out the clairvoyant bound and the headroom column (about 10 s a case)",
+    )
     p.set_defaults(handler=run)
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    """JSON has no NaN: a share that cannot be measured is null."""
+    return value if value is not None and math.isfinite(value) else None
 
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl compare``."""
-    from seatctl.comparison import plan, run_comparison
+    from seatctl.comparison import bound_cases, plan, run_comparison
     from seatctl.comparison_report import claims, write_report
     from seatctl.progress import Progress
 
     config = config_from_args(args)
     out = prepare_output_dir("--out", args.out)
+    with_bounds = not args.no_bound
     total = len(plan(config, quick=args.quick))
+    total += len(bound_cases(config, quick=args.quick)) if with_bounds else 0
     with Progress(total, "compare", force=sys.stderr.isatty()) as bar:
-        result = run_comparison(config, quick=args.quick, progress=bar.update)
+        result = run_comparison(
+            config, quick=args.quick, progress=bar.update, with_bounds=with_bounds
+        )
     report = write_report(result, out, plots=not args.no_plots)
     rows = claims(result)
     if args.json:
@@ -59,8 +74,26 @@ def run(args: argparse.Namespace) -> int:
                     "mass_kg": r.mass_kg,
                     "current_a": r.current_a,
                     **r.metrics,
+                    "headroom_share": _finite_or_none(
+                        result.headroom_share(r.case, r.controller, r.mass_kg)
+                        if r.current_a is None
+                        else None
+                    ),
                 }
                 for r in result.runs
+            ],
+            "bounds": [
+                {
+                    "case": b.case,
+                    "mass_kg": b.mass_kg,
+                    "best_constant_current_a": b.best_constant_current_a,
+                    "best_constant_fw_rms": result.best_constant(
+                        b.case, "fw_rms", b.mass_kg
+                    ).metrics["fw_rms"],
+                    "elapsed_s": b.elapsed_s,
+                    **b.metrics,
+                }
+                for b in result.bounds
             ],
         }
         print_json(payload)
