@@ -1,4 +1,4 @@
-# seatctl with the amplifier board on CAN (DESIGN.md 10, `can`).
+# seatctl with the amplifier board on CAN (docs/design.md 10, `can`).
 # Messages: drivers/seatctl.dbc (setpoint 0x100 host->board, status 0x101 and sensors 0x102
 # board->host, all every 1 ms: about 41 % of a 1 Mbit/s bus).
 # Keys not set here take the schema defaults (the paper's seat, ABC-C, watchdog limits).

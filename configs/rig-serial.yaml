@@ -1,4 +1,4 @@
-# seatctl with the USB-serial DAC board (DESIGN.md 10, `serial`; frames in
+# seatctl with the USB-serial DAC board (docs/design.md 10, `serial`; frames in
 # drivers/serial_protocol.py). 921 600 Bd 8N1: the 24-byte sensor frame at 1 kHz loads the
 # board->host direction to 26 %, the 12-byte setpoint the other to 13 %.
 # Keys not set here take the schema defaults (the paper's seat, ABC-C, watchdog limits).

@@ -1,4 +1,4 @@
-# seatctl on a Speedgoat target over UDP (DESIGN.md 10, `udp`).
+# seatctl on a Speedgoat target over UDP (docs/design.md 10, `udp`).
 # Keys not set here take the defaults of configs/paper.yaml's schema (the paper's seat,
 # ABC-C, watchdog limits). Every key can be overridden: --set backend.udp.peer=10.0.0.2:25000
 #

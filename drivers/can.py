@@ -1,4 +1,4 @@
-"""The amplifier board on CAN (DESIGN.md 10, ``can``), through python-can and cantools.
+"""The amplifier board on CAN (docs/design.md 10, ``can``), through python-can and cantools.
 
 The host sends ``SEAT_SETPOINT`` on every write (the board's heartbeat: it drops to 0 A
 when setpoints stop for 50 ms); the board answers with ``SEAT_BOARD_STATUS`` and

@@ -14,7 +14,7 @@ from hal.settings import setting, settings_section
 
 @settings_section
 class CanSettings:
-    """``backend.can``: the amplifier board on CAN (DESIGN.md 10)."""
+    """``backend.can``: the amplifier board on CAN (docs/design.md 10)."""
 
     interface: str = setting("virtual", doc="python-can interface name (socketcan, virtual, ...)")
     channel: str = setting("seatctl0")

@@ -1,4 +1,4 @@
-"""The OPA549 power amplifier as a driver over a transport (DESIGN.md 10, ``opa549``).
+"""The OPA549 power amplifier as a driver over a transport (docs/design.md 10, ``opa549``).
 
 The OPA549 is wired as a voltage-controlled current source: its input voltage sets the
 coil current through a sense resistor, I = g_m (V_in - V_offset), with g_m the
@@ -69,7 +69,7 @@ FAR_END_OFF_BITS = int(SampleStatus.AMPLIFIER_DISABLED | SampleStatus.FAR_END_SA
 
 @settings_section
 class AmplifierSettings:
-    """``backend.amplifier``: the OPA549 stage behind the far end's DAC (DESIGN.md 10).
+    """``backend.amplifier``: the OPA549 stage behind the far end's DAC (docs/design.md 10).
 
     Every link backend reads it. At load, :meth:`check_host` refuses a stage whose
     voltages could leave [0, ``watchdog.i_max_a``] (:func:`check_stage`).

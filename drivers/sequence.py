@@ -17,7 +17,7 @@ frame by frame, whether a number continues the stream:
   while the far end is heard it is never taken, so a forger who sends a whole run of far
   numbers back to back between two real frames moves nothing either.
 - After :attr:`SequenceTracker.resync_after_s` of silence (nothing accepted, the heartbeat
-  of DESIGN.md 8) a run of :data:`RESYNC_RUN` consecutive frames is taken whatever its
+  of docs/design.md 8) a run of :data:`RESYNC_RUN` consecutive frames is taken whatever its
   numbers, so a restarted far end, whose counter starts again from zero, is heard again
   without restarting the daemon. While the far end is heard, a run that goes backwards is
   never taken: that is what replaying an old stretch of the stream looks like.

@@ -1,4 +1,4 @@
-"""The USB-serial DAC board (DESIGN.md 10, ``serial``), through pyserial.
+"""The USB-serial DAC board (docs/design.md 10, ``serial``), through pyserial.
 
 The host writes a ``SETPOINT`` frame on every write (the board's heartbeat: 0 A after
 50 ms without one) carrying the OPA549 input voltage in mV and the E/S line; the board

@@ -1,4 +1,4 @@
-"""The USB-serial DAC board's framed binary protocol (DESIGN.md 10, ``opa549`` over serial).
+"""The USB-serial DAC board's framed binary protocol (docs/design.md 10, ``opa549`` over serial).
 
 Every frame: ``A5 5A`` sync, a type byte, a fixed-size little-endian payload, and a
 CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF; ``binascii.crc_hqx``) over type and

@@ -13,7 +13,7 @@ from hal.settings import setting, settings_section
 
 @settings_section
 class SerialSettings:
-    """``backend.serial``: the USB-serial DAC board (DESIGN.md 10)."""
+    """``backend.serial``: the USB-serial DAC board (docs/design.md 10)."""
 
     port: str = setting("/dev/ttyUSB0")
     baudrate: int = setting(921600, lo=9600, hi=12000000)

@@ -1,4 +1,4 @@
-"""The simulated plant behind the HAL contract (DESIGN.md 10, ``sim``).
+"""The simulated plant behind the HAL contract (docs/design.md 10, ``sim``).
 
 One tick per command: :meth:`SimSensorPort.read` measures the plant as it is now, and
 :meth:`SimCurrentPort.write` applies the current for one tick and advances the plant.

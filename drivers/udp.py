@@ -1,4 +1,4 @@
-"""The UDP link to a Speedgoat target (DESIGN.md 10, ``udp``): sensors in, commands out.
+"""The UDP link to a Speedgoat target (docs/design.md 10, ``udp``): sensors in, commands out.
 
 The daemon binds ``backend.udp.bind`` and hears only ``backend.udp.peer``; every other
 datagram is dropped and counted by reason (:class:`drivers.udp_protocol.Reject`).

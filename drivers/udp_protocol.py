@@ -1,4 +1,4 @@
-"""UDP packets to and from a Speedgoat target: the byte layout of DESIGN.md 10, packed and parsed.
+"""UDP packets to and from a Speedgoat target: docs/contracts/udp.md, packed and parsed.
 
 Both datagrams are 40 bytes, little-endian, no padding (Simulink Real-Time Byte Packing
 with alignment 1), and end in a CRC-32 (zlib) over the 36 bytes before it.
@@ -235,7 +235,7 @@ def pack_command(p: CommandPacket, key: LinkKey | None = None) -> bytes:
 def check_frame(data: bytes, expected_type: int, key: LinkKey | None = None) -> Reject | None:
     """The first reason ``data`` is not a well-formed packet of ``expected_type``, or None.
 
-    Checked in the order of DESIGN.md 10: size, magic, version, type, CRC, and then, with
+    Checked in the order of docs/design.md 10: size, magic, version, type, CRC, and then, with
     ``key``, the tag. The CRC comes after the header so that a datagram of another
     protocol that happens to reach the port is named for what is wrong with it (its
     magic), not for a checksum it never had; the tag comes last so that a packet from an

@@ -14,7 +14,7 @@ from hal.settings import setting, settings_section
 
 @settings_section
 class UdpSettings:
-    """``backend.udp``: the UDP link to a Speedgoat target (DESIGN.md 10)."""
+    """``backend.udp``: the UDP link to a Speedgoat target (docs/design.md 10)."""
 
     bind: str = setting("127.0.0.1:25001", doc="host:port this daemon listens on")
     peer: str = setting("127.0.0.1:25000", doc="host:port of the target; nobody else is heard")

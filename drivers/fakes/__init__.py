@@ -1,6 +1,6 @@
 """Fakes of the hardware far ends, each running :class:`drivers.sim.SimulatedSeat`.
 
-For tests and for commissioning without hardware (DESIGN.md 10, ``fakes``):
+For tests and for commissioning without hardware (docs/design.md 10, ``fakes``):
 
 - :mod:`drivers.fakes.target`: a Speedgoat-style target behind the UDP protocol
   (``seatctl fake-target``);

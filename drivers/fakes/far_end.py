@@ -1,4 +1,4 @@
-"""What every fake far end does, whatever its protocol (DESIGN.md 8, far-end safety).
+"""What every fake far end does, whatever its protocol (docs/design.md 8, far-end safety).
 
 :class:`FarEnd` is the amplifier and the seat at the far end of a link: it takes the
 newest valid command, drops to 0 A when no command has arrived for
@@ -39,7 +39,7 @@ from typing import IO, Any
 from drivers.sim import SimulatedSeat
 from hal import BackendContext, SampleStatus
 
-#: The far end's heartbeat: 0 A when no command has arrived for this long (DESIGN.md 8).
+#: The far end's heartbeat: 0 A when no command has arrived for this long (docs/design.md 8).
 HEARTBEAT_TIMEOUT_S = 0.050
 
 

@@ -1,6 +1,6 @@
 """``seatctl excitation NAME --out FILE.csv``: write a base drive signal to CSV.
 
-DESIGN.md 6 (the signals) and 11 (the command line).
+docs/design.md 6 (the signals) and 11 (the command line).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """``seatctl fake-target``: a Speedgoat-style target on UDP running the simulated seat.
 
-For commissioning without hardware and for tests (DESIGN.md 10, fakes): run it, then
+For commissioning without hardware and for tests (docs/design.md 10, fakes): run it, then
 ``seatctl run --backend udp`` against it. What it applied is written as JSON lines (to
 ``--status-file`` or stdout): each change of applied current with its monotonic
 timestamp, heartbeat timeouts, and a final ``summary``. SIGTERM and SIGINT end it with the

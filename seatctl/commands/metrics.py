@@ -1,6 +1,6 @@
 """``seatctl metrics FILE``: ISO 2631-1 comfort metrics of a recorded acceleration.
 
-DESIGN.md 7 (the metrics) and 11 (the command line and its JSON keys).
+docs/design.md 7 (the metrics) and 11 (the command line and its JSON keys).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """``seatctl report RUN.h5 --out DIR``: metrics, plots and a Markdown page of a daemon run.
 
 Reads a ``seatctl run --record`` file (:func:`seatctl.io.recording.read_recording`),
-computes the DESIGN.md 11 metrics with the recorded config's ``metrics.skip_s`` on the
+computes the docs/design.md 11 metrics with the recorded config's ``metrics.skip_s`` on the
 samples the daemon actually received, draws the figures ``simulate`` draws plus a
 histogram of the loop's timing, and writes ``report.md`` linking them.
 """
@@ -70,7 +70,7 @@ class RunReport:
     plots
         Figures written, in the order ``report.md`` shows them.
     metrics
-        DESIGN.md 11 metrics (empty when the run was shorter than ``skip_s``).
+        docs/design.md 11 metrics (empty when the run was shorter than ``skip_s``).
     timing
         ``{channel}_{p50,p99,p999,max}_s`` of the timing channels, plus ``overruns``
         (ticks that skipped slots) and ``missed_slots``.

@@ -54,7 +54,7 @@ def fld(
     choices
         Allowed strings.
     doc
-        One line shown in error messages and in the README's key table.
+        One line shown in error messages and in the key table of docs/contracts/config.md.
     """
     # One declaration for the application's keys and the backends' (hal.settings).
     return hal_settings.setting(default, lo=lo, hi=hi, choices=choices, lo_open=lo_open, doc=doc)
@@ -95,7 +95,7 @@ class SpringConfig:
 
 @section
 class DamperConfig:
-    """MR damper hyperbolic-tangent model, axial (paper eq. 5-8; DESIGN.md 4.3)."""
+    """MR damper hyperbolic-tangent model, axial (paper eq. 5-8; docs/design.md 4.3)."""
 
     # A damper dissipates: no coefficient is negative (identify damper fits them >= 0).
     # The upper bounds are 100 times a heavy-vehicle MR damper's; what the simulator
@@ -114,7 +114,7 @@ class DamperConfig:
 
 @section
 class PlantConfig:
-    """The simulated seat: mass, actuator delay and lag, integration (DESIGN.md 4.4)."""
+    """The simulated seat: mass, actuator delay and lag, integration (docs/design.md 4.4)."""
 
     mass_kg: float = fld(60.0, lo=20.0, hi=250.0)
     delay_s: float = fld(0.040, lo=0.0, hi=0.5, doc="transport delay tau_p")
@@ -127,7 +127,7 @@ class PlantConfig:
 
 @section
 class SensorsConfig:
-    """Simulated sensor model: seeded white noise, bias and quantisation (DESIGN.md 4.5)."""
+    """Simulated sensor model: seeded white noise, bias and quantisation (docs/design.md 4.5)."""
 
     # Up to twice the watchdog's default acceleration limit and the whole stroke: a
     # sensor worse than that is no sensor.
@@ -143,7 +143,7 @@ class SensorsConfig:
 
 @section
 class EstimatorConfig:
-    """State estimator from the three channels (DESIGN.md 4.6)."""
+    """State estimator from the three channels (docs/design.md 4.6)."""
 
     hp_corner_hz: float = fld(
         0.1, lo=0.0, lo_open=True, hi=2.0, doc="corner of the DC-blocking integrators"
@@ -159,7 +159,7 @@ CONTROLLERS = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
 
 @section
 class ControllerConfig:
-    """Controller choice and gains (paper 3.1-3.3; DESIGN.md 5)."""
+    """Controller choice and gains (paper 3.1-3.3; docs/design.md 5)."""
 
     name: str = fld("abcc", choices=CONTROLLERS)
     passive_current_a: float = fld(0.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A)
@@ -314,7 +314,7 @@ EXCITATIONS = (
 
 @section
 class ExcitationConfig:
-    """Base excitation (DESIGN.md 6); ``name`` may also be ``file:PATH``."""
+    """Base excitation (docs/design.md 6); ``name`` may also be ``file:PATH``."""
 
     name: str = fld("em3", doc="harmonic, sweep, bump, em1..em9 or file:PATH")
     seed: int = fld(1, lo=0)
@@ -340,7 +340,7 @@ class ExcitationConfig:
 
 @section
 class MetricsConfig:
-    """Evaluation window and metric options (DESIGN.md 7)."""
+    """Evaluation window and metric options (docs/design.md 7)."""
 
     skip_s: float = fld(2.0, lo=0.0, hi=86400.0, doc="start-up transient left out of every metric")
     mtvv_window_s: float = fld(1.0, lo=0.0, lo_open=True, hi=3600.0)
@@ -348,7 +348,7 @@ class MetricsConfig:
 
 @section
 class WatchdogConfig:
-    """Between controller and amplifier, in every mode (DESIGN.md 8)."""
+    """Between controller and amplifier, in every mode (docs/design.md 8)."""
 
     i_max_a: float = fld(2.0, lo=0.0, hi=I_MAX_HARD_LIMIT_A, doc="never above 2.0 A")
     stale_age_s: float = fld(
@@ -365,7 +365,7 @@ class WatchdogConfig:
 
 @section
 class RuntimeConfig:
-    """Scheduler and process settings (DESIGN.md 8)."""
+    """Scheduler and process settings (docs/design.md 8)."""
 
     period_s: float = fld(0.001, lo=1e-4, hi=0.1)
     clock: str = fld("real", choices=("real", "virtual"))
@@ -387,7 +387,7 @@ class RuntimeConfig:
 
 @section
 class RecorderConfig:
-    """HDF5 recorder (DESIGN.md 8)."""
+    """HDF5 recorder (docs/design.md 8)."""
 
     flush_interval_s: float = fld(0.5, lo=0.01, hi=1.0)
 

@@ -1,4 +1,4 @@
-"""Base excitations for the seat (DESIGN.md 6): harmonic, sweep, bump, ISO 7096 EM1-EM9
+"""Base excitations for the seat (docs/design.md 6): harmonic, sweep, bump, ISO 7096 EM1-EM9
 and replay of a user CSV (``file:PATH``).
 
 Every generator returns a :class:`BaseMotion` on the control grid ``t = k * T``; pure
@@ -52,7 +52,7 @@ FILE_PREFIX = "file:"
 def make_excitation(
     config: ExcitationConfig, period_s: float, duration_s: float | None = None
 ) -> BaseMotion:
-    """Build the base motion a config names (DESIGN.md 6 and 11, ``excitation.*`` keys).
+    """Build the base motion a config names (docs/design.md 6 and 11, ``excitation.*`` keys).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Isolated 1 - cos bump (DESIGN.md 6; paper Fig. 13)."""
+"""Isolated 1 - cos bump (docs/design.md 6; paper Fig. 13)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Harmonic base excitation z = A sin(2 pi f t) (DESIGN.md 6)."""
+"""Harmonic base excitation z = A sin(2 pi f t) (docs/design.md 6)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ def harmonic(
     """Sinusoidal base displacement with its analytic velocity and acceleration.
 
     ``z = A sin(w t)``, ``zd = A w cos(w t)``, ``zdd = -A w^2 sin(w t)``, ``w = 2 pi f``.
-    DESIGN.md 6: 8 mm at 2 Hz in simulation, 10 mm on the rig test.
+    docs/design.md 6: 8 mm at 2 Hz in simulation, 10 mm on the rig test.
 
     Parameters
     ----------

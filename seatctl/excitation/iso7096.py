@@ -1,4 +1,4 @@
-"""ISO 7096 input spectral classes EM1-EM9: seeded Gaussian random base motion (DESIGN.md 6).
+"""ISO 7096 input spectral classes EM1-EM9: seeded Gaussian random base motion (docs/design.md 6).
 
 Each class defines the base-acceleration PSD ``c * |H_hp(f) H_lp(f)|^2`` from Butterworth
 magnitude responses and an unweighted r.m.s. target measured over 0.89 Hz to the class's
@@ -46,7 +46,7 @@ BAND_LOW_HZ = 0.89
 
 @dataclass(frozen=True, slots=True)
 class SpectralClass:
-    """One ISO 7096 input spectral class (DESIGN.md 6 table, HVLab definitions).
+    """One ISO 7096 input spectral class (docs/design.md 6 table, HVLab definitions).
 
     Attributes
     ----------
@@ -85,7 +85,7 @@ def _cls(
     return SpectralClass(name, hp[0], hp[1], lp[0], lp[1], c, rms, top)
 
 
-#: The table of DESIGN.md 6, keyed by lower-case name.
+#: The table of docs/design.md 6, keyed by lower-case name.
 SPECTRAL_CLASSES: Mapping[str, SpectralClass] = MappingProxyType(
     {
         s.name.lower(): s
@@ -165,7 +165,7 @@ def iso7096(
     taper_s: float = 0.5,
     highpass_hz: float = DRIFT_CUTOFF_HZ,
 ) -> BaseMotion:
-    """Random base motion of an ISO 7096 input spectral class (DESIGN.md 6).
+    """Random base motion of an ISO 7096 input spectral class (docs/design.md 6).
 
     Parameters
     ----------

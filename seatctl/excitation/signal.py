@@ -1,4 +1,4 @@
-"""The base-motion value every excitation returns, and its kinematic helpers (DESIGN.md 6).
+"""The base-motion value every excitation returns, and its kinematic helpers (docs/design.md 6).
 
 A :class:`BaseMotion` is the lower-plate trajectory on the control grid ``t = k*T``,
 ``k = 0..N`` with ``N = round(D/T)``: displacement, velocity and acceleration that are
@@ -17,13 +17,13 @@ from seatctl.errors import UsageError
 FloatArray = NDArray[np.float64]
 
 #: Content below this frequency is removed before integrating acceleration, so the
-#: displacement does not drift (DESIGN.md 6: "content below ~0.5 Hz removed").
+#: displacement does not drift (docs/design.md 6: "content below ~0.5 Hz removed").
 DRIFT_CUTOFF_HZ = 0.5
 
 
 @dataclass(frozen=True, slots=True)
 class BaseMotion:
-    """Base (lower plate) motion sampled at the control period (DESIGN.md 6).
+    """Base (lower plate) motion sampled at the control period (docs/design.md 6).
 
     Attributes
     ----------

@@ -1,4 +1,4 @@
-"""Sine sweep of constant displacement amplitude (DESIGN.md 6; paper Fig. 11).
+"""Sine sweep of constant displacement amplitude (docs/design.md 6; paper Fig. 11).
 
 The chirp is **logarithmic** (exponential): the instantaneous frequency is
 ``f(t) = f0 * (f1 / f0) ** (t / D)``, so every octave gets the same time. Over the

@@ -1,4 +1,4 @@
-"""Round trip of a damper model through its inverse (paper eq. 8 and 39; DESIGN.md 4.3).
+"""Round trip of a damper model through its inverse (paper eq. 8 and 39; docs/design.md 4.3).
 
 Drive the forward model with a known current profile along a harmonic piston motion,
 ask the inverse model for the current that produces each force, and feed that current
@@ -101,7 +101,7 @@ def check_inverse(
         period, so every current meets every phase of the stroke.
     velocity_noise_m_s
         Standard deviation of white noise on the velocity the inverse is given (the
-        controller sees an estimate, DESIGN.md 4.6); the damper itself moves with the
+        controller sees an estimate, docs/design.md 4.6); the damper itself moves with the
         true velocity. 0 (default) checks the algebra alone.
     seed
         Seed of that noise.

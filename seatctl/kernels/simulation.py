@@ -262,7 +262,7 @@ class SimulationResult:
 
 
 def trace_metrics(trace: SimulationTrace, config: Config) -> tuple[Metrics, Metrics]:
-    """DESIGN.md 11 metrics of a trace (seat vs. base) and of its base motion alone."""
+    """docs/design.md 11 metrics of a trace (seat vs. base) and of its base motion alone."""
     fs = 1.0 / trace.period_s
     seat = compute_metrics(
         trace.channel("acc_seat_meas"),

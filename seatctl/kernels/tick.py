@@ -1,4 +1,4 @@
-"""The per-tick pipeline: sample -> estimator -> controller -> watchdog (DESIGN.md 8).
+"""The per-tick pipeline: sample -> estimator -> controller -> watchdog (docs/design.md 8).
 
 The daemon calls :func:`control_tick` once per tick from its loop; the simulator's
 whole-run kernel calls the very same function inside its loop. There is no second copy.

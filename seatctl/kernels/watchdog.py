@@ -1,4 +1,4 @@
-"""Watchdog between controller and amplifier, in every mode (DESIGN.md 8).
+"""Watchdog between controller and amplifier, in every mode (docs/design.md 8).
 
 LinuxCNC estop-latch semantics: any fault latches the output at 0 A, and only a clean run
 of ``rearm_ticks`` ticks (fresh, in-range, finite, no overrun, amplifier healthy) re-arms

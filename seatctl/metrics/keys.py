@@ -1,4 +1,4 @@
-"""Names other tools rely on (DESIGN.md 11), in a module that imports nothing heavy."""
+"""Names other tools rely on (docs/design.md 11), in a module that imports nothing heavy."""
 
 from __future__ import annotations
 

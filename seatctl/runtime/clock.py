@@ -2,7 +2,7 @@
 
 The control loop never reads the time itself; it asks a :class:`Clock`. The daemon uses
 :class:`MonotonicClock`; simulation and tests use :class:`VirtualClock`, which runs the
-identical loop as fast as the computer allows (DESIGN.md 8).
+identical loop as fast as the computer allows (docs/design.md 8).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Under systemd (``INVOCATION_ID`` or ``JOURNAL_STREAM`` in the environment) or wh
 stderr is not a terminal, every event is one JSON object per line, which journald
 stores as-is and ``journalctl -o cat | jq`` reads back; on a terminal the console
 renderer is used. Nothing here runs per tick: the loop keeps counters and logs them
-every ``runtime.status_interval_s`` (DESIGN.md 8).
+every ``runtime.status_interval_s`` (docs/design.md 8).
 """
 
 from __future__ import annotations

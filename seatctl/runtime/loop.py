@@ -1,4 +1,4 @@
-"""The controller daemon: lifecycle and the 1 kHz loop (DESIGN.md 8).
+"""The controller daemon: lifecycle and the 1 kHz loop (docs/design.md 8).
 
 configure -> activate -> run -> deactivate -> close, as ros2_control's hardware
 lifecycle. Each tick is read -> :func:`seatctl.kernels.tick.control_tick` -> write; the

@@ -2,7 +2,7 @@
 
 Every privilege is optional. A rig without ``LimitRTPRIO`` or ``CAP_IPC_LOCK`` still runs,
 only with worse jitter, so each refusal is logged once as a warning with the kernel's
-reason and returned to the caller, never raised (DESIGN.md 8).
+reason and returned to the caller, never raised (docs/design.md 8).
 """
 
 from __future__ import annotations

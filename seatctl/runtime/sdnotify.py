@@ -5,7 +5,7 @@ or an abstract-namespace name written with a leading ``@``); each notification i
 datagram of newline-separated ``KEY=VALUE`` assignments. Twenty lines of socket code
 avoid a C dependency and keep the failure behaviour ours: a send never raises into the
 control loop, and failures are counted and the first one logged, never swallowed
-silently (DESIGN.md 8).
+silently (docs/design.md 8).
 """
 
 from __future__ import annotations

@@ -76,13 +76,13 @@ from seatctl.studies.trial_ending import Ending, ending_fields, left_energised
 #: Controllers whose delay parameter can be calibrated.
 CALIBRATABLE: tuple[str, ...] = ("abcc", "abcc-paper")
 
-#: Acceleration metrics the score may use (DESIGN.md 11 names).
+#: Acceleration metrics the score may use (docs/design.md 11 names).
 ACC_METRICS: tuple[str, ...] = ("fw_rms", "acc_peak", "acc_pp", "vdv")
 
 #: Relative-displacement metrics the score may use.
 DISP_METRICS: tuple[str, ...] = ("rms_rd", "rd_pp")
 
-#: The metrics every trial reports, DESIGN.md 11 names, SI units.
+#: The metrics every trial reports, docs/design.md 11 names, SI units.
 TRIAL_METRICS: tuple[str, ...] = METRIC_KEYS
 
 
@@ -149,7 +149,7 @@ class TrialOutcome:
     Attributes
     ----------
     metrics
-        DESIGN.md 11 metrics over the measurement window (empty if the run ended before
+        docs/design.md 11 metrics over the measurement window (empty if the run ended before
         the settle time was over).
     stopped_by
         ``duration`` for a complete run, else the stop reason (``SIGINT``, ...).
@@ -190,7 +190,7 @@ class Trial:
     score
         See :class:`Score`; inf if the run is incomplete or not finite.
     metrics
-        DESIGN.md 11 metrics of the measurement window.
+        docs/design.md 11 metrics of the measurement window.
     outcome
         How the run ended (safety evidence on a rig).
     """

@@ -192,7 +192,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
             if cfg.controller.release_rate_a_s > 0
             else "here switched off"
         )
-        + "; see the README); `abcc-paper` is the "
+        + "; see docs/design.md §5.1); `abcc-paper` is the "
         "compensator exactly as the paper writes it. `passive` is 0 A."
     )
     add("")

@@ -1,6 +1,6 @@
 """Fit the actuator's transport delay and first-order lag from a probe record.
 
-The seat's equation of motion (DESIGN.md 4.4 with the tanh damper of 4.3) is linear in
+The seat's equation of motion (docs/design.md 4.4 with the tanh damper of 4.3) is linear in
 the current the damper actually has, I_a:
 
     x'' = c0 + c1 q + c2 q^2 + c3 q^3 + c4 q' + c5 m          (spring and 0 A damper)
@@ -283,7 +283,7 @@ def fit_actuator_delay(
         Control period [s].
     r_d, alpha3_s_m, k_1_s
         Damper lever ratio, tanh slope [s/m] and displacement weight [1/s] of the
-        damper model (DESIGN.md 4.3); the force gains and the mass are fitted.
+        damper model (docs/design.md 4.3); the force gains and the mass are fitted.
     skip_s
         Leading part of the record left out (settling, 0 A) [s]; its commands still
         feed the delay line.

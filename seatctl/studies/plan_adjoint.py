@@ -146,7 +146,7 @@ def _command(command: NDArray[np.float64], index: int) -> float:
 def _derivatives(
     q: float, qd: float, ia: float, zdd: float, u: float, p: PlantParams
 ) -> tuple[float, float, float]:
-    # The plant's state derivative (DESIGN.md 4.4) with the delayed command u given.
+    # The plant's state derivative (docs/design.md 4.4) with the delayed command u given.
     current = ia if p.lag_s > 0.0 else u
     qdd = suspension_force(q, qd, current, p) / p.mass_kg - zdd
     dia = (u - ia) / p.lag_s if p.lag_s > 0.0 else 0.0

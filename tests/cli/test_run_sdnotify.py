@@ -1,4 +1,4 @@
-"""sd_notify end to end: the daemon process talks to a socket the test bound (DESIGN.md 8).
+"""sd_notify end to end: the daemon process talks to a socket the test bound (docs/design.md 8).
 
 The test plays systemd: it binds an ``AF_UNIX`` datagram socket, starts ``seatctl run``
 with ``NOTIFY_SOCKET`` naming it and ``WATCHDOG_USEC`` set, and reads what arrives.

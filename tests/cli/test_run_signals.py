@@ -1,4 +1,4 @@
-"""Real signals to a real ``seatctl run --record`` process (DESIGN.md 8, issue 4).
+"""Real signals to a real ``seatctl run --record`` process (docs/design.md 8, issue 4).
 
 SIGTERM and SIGINT: exit 0 within 2 s, the recording closed (``complete``) and readable,
 and the amplifier's last state 0 A and disabled, as the sim amplifier itself logged it

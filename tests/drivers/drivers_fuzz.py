@@ -1,6 +1,6 @@
 """A seeded generator of random and mutated datagrams with an independent classifier.
 
-The classifier re-derives, from the byte layout of DESIGN.md 10 alone (struct and zlib,
+The classifier re-derives, from the byte layout of docs/design.md 10 alone (struct and zlib,
 not the driver's code), why each datagram must be refused, so the driver's counters can
 be checked reason by reason.
 """

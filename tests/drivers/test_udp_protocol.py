@@ -1,4 +1,4 @@
-"""The UDP packet layout of DESIGN.md 10, checked byte by byte."""
+"""The UDP packet layout of docs/design.md 10, checked byte by byte."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Harmonic, sweep and bump against their closed forms (DESIGN.md 6)."""
+"""Harmonic, sweep and bump against their closed forms (docs/design.md 6)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""ISO 7096 EM1-EM9 synthesis against the class table of DESIGN.md 6."""
+"""ISO 7096 EM1-EM9 synthesis against the class table of docs/design.md 6."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from seatctl.excitation.iso7096 import SPECTRAL_CLASSES, iso7096
 
 PERIOD_S = 0.001
 
-# The DESIGN.md 6 table, typed in again here so the tests do not read the code's copy:
+# The docs/design.md 6 table, typed in again here so the tests do not read the code's copy:
 # name: (hp order, hp Hz, lp order, lp Hz, c, rms target, band top Hz)
 TABLE = {
     "em1": (4, 1.5, 4, 2.5, 2.82, 1.71, 11.22),
@@ -58,7 +58,7 @@ def test_class_table_matches_design() -> None:
 def test_table_level_and_rms_target_agree_except_em7() -> None:
     # The level implied by the r.m.s. target agrees with the table's c to 1 % for every
     # class but EM7, whose c gives 2.26 m/s^2 against the 2.36 m/s^2 target (the
-    # generator follows the r.m.s. target, DESIGN.md 6).
+    # generator follows the r.m.s. target, docs/design.md 6).
     for name, (*_, c, _rms, _top) in TABLE.items():
         ratio = level_for_target(name) / c
         if name == "em7":

@@ -1,4 +1,4 @@
-"""Laws of the watchdog kernel that must hold for every input (DESIGN.md 8).
+"""Laws of the watchdog kernel that must hold for every input (docs/design.md 8).
 
 Whatever the controller outputs (NaN, +-inf, 1e308, negative), whatever the sensors say,
 and whatever limit the parameters carry, the current leaving the watchdog is finite and

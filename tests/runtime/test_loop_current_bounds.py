@@ -1,4 +1,4 @@
-"""Every current the daemon writes to the driver is finite and in [0, I_max] (DESIGN.md 8).
+"""Every current the daemon writes to the driver is finite and in [0, I_max] (docs/design.md 8).
 
 Two ways in from outside the kernels, each through the real loop, the real
 ``control_tick`` and the real sim amplifier port (whose ``write`` is wrapped to keep

@@ -1,4 +1,4 @@
-"""Fault drills on the whole daemon: stale sensors, overruns, thermal shutdown (DESIGN.md 8).
+"""Fault drills on the whole daemon: stale sensors, overruns, thermal shutdown (docs/design.md 8).
 
 Each drill runs :func:`run_daemon` on the sim backend with the virtual clock, injects the
 fault from ``tick_hook`` (which runs after a tick's write), and reads what the daemon

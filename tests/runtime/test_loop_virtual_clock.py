@@ -1,4 +1,4 @@
-"""The daemon on the virtual clock is the simulator (DESIGN.md 2 and 8).
+"""The daemon on the virtual clock is the simulator (docs/design.md 2 and 8).
 
 ``run_daemon`` with ``runtime.clock=virtual`` drives the sim backend one tick at a time
 from Python; ``simulate`` runs the whole excitation in one compiled loop. Both call the

@@ -3,7 +3,7 @@
 Independent of the simulator: the relative motion is prescribed analytically (a 2 Hz
 harmonic with a 6 Hz overtone), the damper's actual current follows the commanded one
 after a transport delay of whole ticks and an exact first-order step response per held
-tick, and the seat's acceleration is the equation of motion of DESIGN.md 4.4 written out
+tick, and the seat's acceleration is the equation of motion of docs/design.md 4.4 written out
 here from the paper's tanh damper and the polynomial air spring.
 """
 

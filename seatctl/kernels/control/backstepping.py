@@ -1,4 +1,4 @@
-"""Adaptive backstepping control with time-delay compensation (paper 3.2; DESIGN.md 5).
+"""Adaptive backstepping control with time-delay compensation (paper 3.2; docs/design.md 5).
 
 With e1 = x - x1r and the virtual control x2d = x2r - k1 e1, the second error is
 e2 = x' - x2d + theta^ S, where S is the integral of the controller's own force over

@@ -1,4 +1,4 @@
-"""State estimator: seat and base motion from the rig's three channels (DESIGN.md 4.6).
+"""State estimator: seat and base motion from the rig's three channels (docs/design.md 4.6).
 
 Controllers never see the plant's true state; they see this estimate, in the simulator
 exactly as on the rig.

@@ -1,6 +1,6 @@
 """Seated-mass identification: least squares on M x'' = F(q, q', I_a), with forgetting.
 
-The seat's equation of motion (DESIGN.md 4.4) is linear in the mass:
+The seat's equation of motion (docs/design.md 4.4) is linear in the mass:
 
     M x'' = -r_s F_s(r_s q, r_s q') - r_d F_d(I_a, r_d q, r_d q')  =: F
 

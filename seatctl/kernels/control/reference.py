@@ -1,4 +1,4 @@
-"""Reference model: the seat trajectory ABC tracks (paper 3.1, eq. 17-21; DESIGN.md 5).
+"""Reference model: the seat trajectory ABC tracks (paper 3.1, eq. 17-21; docs/design.md 5).
 
 States ``[x1r, y1, y2, J2]``; inputs base displacement z and velocity z'.
 q_r = x1r - z; y1 is a high-pass of x1r (cut-off eps1, rising with |q_r| so the seat
@@ -93,7 +93,7 @@ def _rates(
     dy1 = x2r - eps1 * y1
     dy2 = eps2 * (q_r - y2)
     dj2 = -p.d2 * j2 - j1
-    # Chain rule for x2rd' with the cut-offs' own rates (DESIGN.md 5).
+    # Chain rule for x2rd' with the cut-offs' own rates (docs/design.md 5).
     dq_r = x2r - zd
     dj1 = j2 - p.d1 * j1
     deps1_dt = deps1 * dq_r

@@ -1,4 +1,4 @@
-"""MR damper: hyperbolic-tangent model and its inverse (paper eq. 5-8, 39; DESIGN.md 4.3)."""
+"""MR damper: hyperbolic-tangent model and its inverse (paper eq. 5-8, 39; docs/design.md 4.3)."""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ def force_ratios(geometry: GeometryConfig) -> ForceRatios:
 
     r_s = l_BF (mu sin a + cos a) sin(a + b + theta_g) / (l_BC cos^2 a),
     r_d = l_BE (mu sin a + cos a) sin(a + g + phi) / (l_BC cos^2 a)
-    (paper eq. 2-3 with sin b cos(a+t) + cos b sin(a+t) = sin(a+b+t); DESIGN.md 4.1).
+    (paper eq. 2-3 with sin b cos(a+t) + cos b sin(a+t) = sin(a+b+t); docs/design.md 4.1).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The seat plant: equation of motion, actuator delay and lag, RK4 per tick (DESIGN.md 4.4).
+"""The seat plant: equation of motion, actuator delay and lag, RK4 per tick (docs/design.md 4.4).
 
 State ``[q, qd, i_a]``: relative displacement [m], relative velocity [m/s] and the current
 the damper actually has [A]. The commanded current is held for a whole tick, reaches the
@@ -64,7 +64,7 @@ def command_history_size(p: PlantParams) -> int:
 def suspension_force(q: float, qd: float, current_a: float, p: PlantParams) -> float:
     """Vertical force of spring and damper on the seat [N] (positive pushes the seat up).
 
-    M x'' = -r_s F_s(r_s q, r_s q') - r_d F_d(I, r_d q, r_d q') (DESIGN.md 4.4).
+    M x'' = -r_s F_s(r_s q, r_s q') - r_d F_d(I, r_d q, r_d q') (docs/design.md 4.4).
     """
     f_s = spring_force(p.r_s * q, p.r_s * qd, p.spring)
     f_d = damper_force(current_a, p.r_d * q, p.r_d * qd, p.damper)

@@ -1,6 +1,6 @@
 """Simulated sensors: the rig's three channels with seeded noise, bias and quantisation.
 
-DESIGN.md 4.5. Noise is drawn from one seeded stream in rows of three (seat, base,
+docs/design.md 4.5. Noise is drawn from one seeded stream in rows of three (seat, base,
 relative displacement), so a run drawn in blocks sees exactly the values of a run drawn
 at once, and the daemon's sim backend matches the offline simulator sample for sample.
 """

@@ -1,4 +1,4 @@
-"""Air spring: modified Kelvin-Voigt model, axial (paper eq. 9; DESIGN.md 4.2)."""
+"""Air spring: modified Kelvin-Voigt model, axial (paper eq. 9; docs/design.md 4.2)."""
 
 from __future__ import annotations
 

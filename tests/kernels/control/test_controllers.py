@@ -1,4 +1,4 @@
-"""Controller laws: tracking, bounds, equivalences and finiteness (paper 3; DESIGN.md 5)."""
+"""Controller laws: tracking, bounds, equivalences and finiteness (paper 3; docs/design.md 5)."""
 
 import numpy as np
 import pytest

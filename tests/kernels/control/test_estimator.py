@@ -1,4 +1,4 @@
-"""State estimator against closed forms (DESIGN.md 4.6)."""
+"""State estimator against closed forms (docs/design.md 4.6)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Reference model against its linear transfer function (DESIGN.md 5)."""
+"""Reference model against its linear transfer function (docs/design.md 5)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""MR damper tanh model and its inverse (paper eq. 5-8; DESIGN.md 4.3)."""
+"""MR damper tanh model and its inverse (paper eq. 5-8; docs/design.md 4.3)."""
 
 import numpy as np
 import pytest

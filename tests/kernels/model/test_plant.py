@@ -1,4 +1,4 @@
-"""The plant: resonance, mass dependence and integration accuracy (DESIGN.md 4.4)."""
+"""The plant: resonance, mass dependence and integration accuracy (docs/design.md 4.4)."""
 
 import numpy as np
 import pytest
