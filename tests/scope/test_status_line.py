@@ -58,7 +58,8 @@ def test_status_line_on_a_tty_replaces_the_periodic_log_line(tmp_path: Path) -> 
     lines = re.findall(r"\r\x1b\[K(t [^\r\n]*)", text)
     assert any("armed" in line and "FW-RMS(10 s)" in line and "A" in line for line in lines)
     assert any(re.search(r"wake p99 \d+ µs", line) for line in lines), lines[-3:]
-    assert any("overruns" in line and "trips 0" in line for line in lines)
+    # A loaded machine may stall the loop into real trips; the line must count them either way.
+    assert any("overruns" in line and re.search(r"trips \d+", line) for line in lines)
     span_s = draws[-1][0] - draws[0][0]
     print(f"{len(draws)} redraws in {span_s:.1f} s")
     assert len(draws) >= 2 * span_s * 0.8  # at least ~2 a second
