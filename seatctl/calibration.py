@@ -66,15 +66,13 @@ import yaml
 
 from seatctl.campaign.executors import LocalExecutor
 from seatctl.config import Config, with_overrides
+from seatctl.controllers import CALIBRATABLE
 from seatctl.delay_fit import DelayFit, fit_actuator_delay
 from seatctl.delay_probe import ProbeOutcome, probe_config, run_probe
 from seatctl.errors import ConfigError, SeatctlError, UsageError
 from seatctl.keys import METRIC_KEYS
 from seatctl.strict_yaml import parse_yaml
 from seatctl.trial_ending import Ending, ending_fields, left_energised
-
-#: Controllers whose delay parameter can be calibrated.
-CALIBRATABLE: tuple[str, ...] = ("abcc", "abcc-paper")
 
 #: Acceleration metrics the score may use (DESIGN.md 11 names).
 ACC_METRICS: tuple[str, ...] = ("fw_rms", "acc_peak", "acc_pp", "vdv")
@@ -670,8 +668,9 @@ def warm_simulator() -> None:
             "estimator.offset_window_s": 0.01,
         },
     )
-    for controller in ("passive", "abcc"):
-        _simulate_outcome(with_overrides(config, {"controller.name": controller}))
+    # The two laws every calibration runs: the passive reference and the default law.
+    _simulate_outcome(with_overrides(config, {"controller.name": "passive"}))
+    _simulate_outcome(with_overrides(config, {"controller.name": "abcc"}))
 
 
 class SimulatorRunner:

@@ -15,10 +15,8 @@ from typing import Any
 import numpy as np
 
 from seatctl.config import Config, with_overrides
+from seatctl.controllers import COMPARED, MASS_SWEEP
 from seatctl.simulation import SimulationTrace, simulate
-
-#: Controllers compared, in the paper's order plus ours.
-CONTROLLERS: tuple[str, ...] = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
 
 #: The paper's three cases: excitation name, duration [s]. The evaluation window is the
 #: config's (a bump is evaluated from 0 s: seatctl.config.evaluation_skip_s).
@@ -112,18 +110,14 @@ def plan(config: Config, *, quick: bool = False) -> list[tuple[str, str, float, 
     mass = config.plant.mass_kg
     cases = list(CASES) + ([] if quick else [c for c in EM_CLASSES if c != "em3"])
     for case in cases:
-        runs += [(case, name, mass, None) for name in CONTROLLERS]
+        runs += [(case, name, mass, None) for name in COMPARED]
         runs += [
             (case, "passive", mass, i) for i in CONSTANT_CURRENTS_A if i <= config.watchdog.i_max_a
         ]
     for case in CASES:
         for m in MASSES_KG:
             if m != mass:
-                runs += [
-                    (case, "passive", m, None),
-                    (case, "abcc", m, None),
-                    (case, "abc", m, None),
-                ]
+                runs += [(case, name, m, None) for name in MASS_SWEEP]
     return runs
 
 

@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
 from seatctl import __version__
 from seatctl.comparison import (
     CASES,
-    CONTROLLERS,
     EM_CLASSES,
     MASSES_KG,
     ComparisonResult,
     reduction_pct,
 )
+from seatctl.controllers import COMPARED, MASS_SWEEP
 
 #: The paper's published simulation numbers (Feng et al. 2025, section 3.3).
 PAPER_TABLE3_BUMP = {  # peak-to-peak acceleration [m/s^2], relative displacement [mm]
@@ -63,14 +64,16 @@ def _yes(flag: bool) -> str:
 def claims(result: ComparisonResult) -> list[tuple[str, str, str, bool]]:
     """The paper's claims checked on this simulation: (claim, paper, here, holds)."""
     rows: list[tuple[str, str, str, bool]] = []
-    fw = {c: result.find("random", c).metrics["fw_rms"] for c in CONTROLLERS}
-    rd = {c: result.find("random", c).metrics["rms_rd"] for c in CONTROLLERS}
-    order = fw["abcc"] < fw["abc"] < fw["skyhook"] < fw["passive"]
+    fw = {c: result.find("random", c).metrics["fw_rms"] for c in COMPARED}
+    rd = {c: result.find("random", c).metrics["rms_rd"] for c in COMPARED}
+    # The paper's Table 3 ranks the laws by their bump peak-to-peak, best first.
+    paper_order = sorted(PAPER_TABLE3_BUMP, key=lambda c: PAPER_TABLE3_BUMP[c][0])
+    order = all(fw[a] < fw[b] for a, b in itertools.pairwise(paper_order))
     rows.append(
         (
             "EM3 FW-RMS ordering ABC-C < ABC < skyhook < passive",
             "yes (Fig. 16)",
-            " < ".join(f"{c} {fw[c]:.3f}" for c in ("abcc", "abc", "skyhook", "passive")),
+            " < ".join(f"{c} {fw[c]:.3f}" for c in paper_order),
             order,
         )
     )
@@ -121,13 +124,13 @@ def claims(result: ComparisonResult) -> list[tuple[str, str, str, bool]]:
             fw["abcc"] <= best.metrics["fw_rms"],
         )
     )
-    bump = {c: result.find("bump", c).metrics["acc_pp"] for c in CONTROLLERS}
+    bump = {c: result.find("bump", c).metrics["acc_pp"] for c in COMPARED}
     rows.append(
         (
             "Bump: ABC-C lowest peak-to-peak acceleration",
             "yes (Table 3)",
             f"{bump['abcc']:.3f} m/s² (passive {bump['passive']:.3f})",
-            bump["abcc"] == min(bump[c] for c in ("passive", "skyhook", "abc", "abcc")),
+            bump["abcc"] == min(bump[c] for c in PAPER_TABLE3_BUMP),
         )
     )
     harm_red = reduction_pct(
@@ -209,7 +212,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|---|---|---|---|---|---|")
     ref = result.find("bump", "passive").metrics
-    for c in CONTROLLERS:
+    for c in COMPARED:
         m = result.find("bump", c).metrics
         bump_paper = PAPER_TABLE3_BUMP.get(c)
         p_acc = _f(bump_paper[0], 2) if bump_paper else "–"
@@ -235,7 +238,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|---|---|---|")
     ref = result.find("harmonic", "passive").metrics
-    for c in CONTROLLERS:
+    for c in COMPARED:
         m = result.find("harmonic", c).metrics
         add(
             f"| {c} | {_f(m['acc_peak'])} | {_pct(reduction_pct(m['acc_peak'], ref['acc_peak']))}"
@@ -256,7 +259,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|---|---|---|---|---|---|---|")
     ref = result.find("random", "passive").metrics
-    for c in CONTROLLERS:
+    for c in COMPARED:
         m = result.find("random", c).metrics
         add(
             f"| {c} | {_f(m['fw_rms'])} | {_f(m['vdv'])} | {_f(m['rms_rd'] * 1e3, 2)} | "
@@ -281,7 +284,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|" + "---|" * len(MASSES_KG) + "---|---|")
     for case in CASES:
-        for c in ("passive", "abc", "abcc"):
+        for c in MASS_SWEEP:
             values = _mass_series(result, case, c, TABLE4_METRIC[case])
             mass_paper = PAPER_TABLE4.get((case, c))
             paper_text = " / ".join(f"{v:g}" for v in mass_paper) if mass_paper else "–"
@@ -347,7 +350,7 @@ def write_plots(result: ComparisonResult, out_dir: Path) -> list[Path]:
         acc = {}
         t = None
         fs = 1000.0
-        for c in CONTROLLERS:
+        for c in COMPARED:
             tr = result.find(case, c).trace
             if tr is None:
                 continue
@@ -380,7 +383,7 @@ def write_plots(result: ComparisonResult, out_dir: Path) -> list[Path]:
                 f"{case}: seat acceleration spectrum",
             )
         )
-    labels = list(CONTROLLERS)
+    labels = list(COMPARED)
     best = result.best_constant("random")
     labels_b = [*labels, f"best const ({best.current_a:g} A)"]
     metric_values = {

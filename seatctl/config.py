@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 
 import yaml
 
+from seatctl.controllers import CONTROLLERS
 from seatctl.errors import ConfigError, InputFileError
 from seatctl.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
 from seatctl.textfile import MAX_YAML_BYTES, read_user_text
@@ -150,9 +151,6 @@ class EstimatorConfig:
         4.0, lo=0.0, lo_open=True, hi=100.0, doc="rel. velocity complementary crossover"
     )
     offset_window_s: float = fld(0.25, lo=0.0, hi=10.0, doc="seat at rest, offsets measured")
-
-
-CONTROLLERS = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
 
 
 @section

@@ -39,7 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from seatctl.config import CONTROLLERS, Config, flatten, load_config, with_overrides
+from seatctl.config import Config, flatten, load_config, with_overrides
+from seatctl.controllers import CONTROLLERS
 from seatctl.errors import ConfigError, InputFileError, UsageError
 from seatctl.metrics.summary import METRIC_KEYS, Metrics
 

@@ -36,7 +36,8 @@ EXIT_INTERRUPTED = 130
 
 def register(sub: Any) -> None:
     """Add the ``calibrate-delay`` subcommand."""
-    from seatctl.calibration import ACC_METRICS, CALIBRATABLE, DISP_METRICS
+    from seatctl.calibration import ACC_METRICS, DISP_METRICS
+    from seatctl.controllers import CALIBRATABLE
 
     p = sub.add_parser(
         "calibrate-delay",
@@ -472,9 +473,11 @@ def print_report(payload: dict[str, Any]) -> None:
             f"{_fmt(row['rms_rd'], 1e3):>9} {_fmt(row['rd_pp'], 1e3):>8}"
         )
 
-    for name in ("passive", "abc"):
-        if payload[name] is not None:
-            line(name, payload[name])
+    # The reference rows, when measured: the passive seat and the uncompensated law.
+    if payload["passive"] is not None:
+        line("passive", payload["passive"])
+    if payload["abc"] is not None:
+        line("abc", payload["abc"])
     lo_hi = payload.get("flat_range_s") if payload.get("flat") else None
     for row in payload["table"]:
         mark = "*" if row["tau_s"] == payload["sweep_tau_s"] else " "

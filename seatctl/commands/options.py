@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from seatctl.config import CONTROLLERS
+from seatctl.controllers import CONTROLLERS
 
 
 def add_case_options(

@@ -41,7 +41,11 @@ from seatctl.control.params import (
 )
 from seatctl.control.passive_gate import passive_gate_reset
 from seatctl.control.skyhook import skyhook_step
+from seatctl.controllers import REGISTRY
 from seatctl.jit import kernel
+
+#: Kinds whose law carries a seated-mass estimate (the registry's ``estimates_mass``).
+_MASS_ESTIMATING_KINDS = frozenset(c.kind for c in REGISTRY if c.estimates_mass)
 
 
 @kernel
@@ -144,8 +148,9 @@ def law_mass_estimate_kg(p: ControllerParams, state: NDArray[np.float64]) -> flo
     state
         The law's state vector.
     """
+    if p.kind not in _MASS_ESTIMATING_KINDS:
+        return None
     if p.kind == KIND_ABCC:
         return float(mass_estimate_value(state, int(p.coef[COEF_MASS_AT])))
-    if p.kind in (KIND_ABC, KIND_ABCC_PAPER):
-        return float(1.0 / state[THETA_HAT])
-    return None
+    # The backstepping laws without identification: 1/theta^ of the adaptation law.
+    return float(1.0 / state[THETA_HAT])

@@ -16,17 +16,16 @@ from seatctl.control.passive_gate import STATE_SIZE as GATE_STATE_SIZE
 from seatctl.control.passive_gate import passive_gate_coefficients
 from seatctl.control.reference import STATE_SIZE as REFERENCE_STATE_SIZE
 from seatctl.control.reference import ReferenceParams, reference_params
+from seatctl.controllers import kind_of
 from seatctl.model.plant import PlantParams, plant_params
 
-#: Controller kinds, by config name.
-KIND_PASSIVE, KIND_SKYHOOK, KIND_ABC, KIND_ABCC, KIND_ABCC_PAPER = range(5)
-KINDS: dict[str, int] = {
-    "passive": KIND_PASSIVE,
-    "skyhook": KIND_SKYHOOK,
-    "abc": KIND_ABC,
-    "abcc": KIND_ABCC,
-    "abcc-paper": KIND_ABCC_PAPER,
-}
+#: The kernels' dispatch numbers, read from the controller registry (module globals, so
+#: numba compiles them in as constants).
+KIND_PASSIVE = kind_of("passive")
+KIND_SKYHOOK = kind_of("skyhook")
+KIND_ABC = kind_of("abc")
+KIND_ABCC = kind_of("abcc")
+KIND_ABCC_PAPER = kind_of("abcc-paper")
 
 #: Compensator variants of the backstepping law.
 COMP_NONE, COMP_PAPER, COMP_PREDICTIVE = 0, 1, 2
@@ -134,7 +133,7 @@ def controller_params(config: Config) -> ControllerParams:
     coef[COEF_MASS_AT] = mass_at
     coef[COEF_GATE_AT] = mass_at + mass_estimate_state_size(coef, COEF_MASS)
     return ControllerParams(
-        kind=KINDS[c.name],
+        kind=kind_of(c.name),
         passive_current_a=min(c.passive_current_a, config.watchdog.i_max_a),
         i_min_a=min(c.i_min_a, config.watchdog.i_max_a),
         i_max_a=config.watchdog.i_max_a,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from seatctl.config import CONTROLLERS, EXCITATIONS, load_config
+from seatctl.config import EXCITATIONS, load_config
 from seatctl.control.backstepping import _release_limit
 from seatctl.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
 from seatctl.control.params import (
@@ -12,6 +12,7 @@ from seatctl.control.params import (
     controller_params,
     controller_state_size,
 )
+from seatctl.controllers import CONTROLLERS
 from seatctl.runtime.tick import control_tick
 from seatctl.runtime.watchdog import is_latched, new_watchdog_state, watchdog_params
 from seatctl.simulation import simulate_trace

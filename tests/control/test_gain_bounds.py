@@ -19,7 +19,6 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from seatctl.config import (
-    CONTROLLERS,
     Config,
     ControllerConfig,
     DamperConfig,
@@ -29,6 +28,7 @@ from seatctl.config import (
     SpringConfig,
     load_config,
 )
+from seatctl.controllers import CONTROLLERS
 from seatctl.errors import ConfigError
 from seatctl.simulation import simulate_trace
 
