@@ -44,8 +44,8 @@ on the simulated plant through :func:`seatctl.simulation.simulate` in a process 
 daemon's safe stop, with a pause at 0 A between them and SIGINT/SIGTERM ending the
 calibration safely with the finished trials kept.
 
-:func:`set_tau_in_yaml` writes the chosen tau_c into the text of a config file, leaving
-every other line (and its comments) as it was.
+:func:`format_tau` is how the chosen tau_c is written into a config file (by
+:mod:`seatctl.yaml_edit`, which keeps every other line and its comments).
 """
 
 from __future__ import annotations
@@ -54,7 +54,6 @@ import contextlib
 import itertools
 import math
 import multiprocessing
-import re
 import time
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -62,7 +61,6 @@ from types import TracebackType
 from typing import Any, Protocol, Self
 
 import numpy as np
-import yaml
 
 from seatctl.campaign.executors import LocalExecutor
 from seatctl.config import Config, with_overrides
@@ -71,7 +69,6 @@ from seatctl.delay_fit import DelayFit, fit_actuator_delay
 from seatctl.delay_probe import ProbeOutcome, probe_config, run_probe
 from seatctl.errors import ConfigError, SeatctlError, UsageError
 from seatctl.keys import METRIC_KEYS
-from seatctl.strict_yaml import parse_yaml
 from seatctl.trial_ending import Ending, ending_fields, left_energised
 
 #: Acceleration metrics the score may use (DESIGN.md 11 names).
@@ -1199,13 +1196,7 @@ def default_runner(
     return DaemonRunner(pause_s)
 
 
-# -- writing the result into a config file --------------------------------------------
-
-_TOP_KEY = re.compile(r"^(?P<key>[A-Za-z_][\w-]*)[ \t]*:(?P<rest>[^\r\n]*)(?P<nl>\r?\n)?$")
-_TAU_LINE = re.compile(
-    r"^(?P<indent>[ ]+)tau_c_s(?P<sep>[ \t]*:[ \t]*)(?P<value>[^#\r\n]*?)(?P<gap>[ \t]*)"
-    r"(?P<comment>#[^\r\n]*)?(?P<nl>\r?\n)?$"
-)
+# -- the result as written into a config file -----------------------------------------
 
 
 def format_tau(tau_s: float) -> str:
@@ -1213,132 +1204,3 @@ def format_tau(tau_s: float) -> str:
     text = f"{tau_s:.6f}".rstrip("0")
     whole, _, frac = text.partition(".")
     return f"{whole}.{frac.ljust(3, '0')}"
-
-
-def set_tau_in_yaml(text: str, tau_s: float) -> str:
-    """Return the config text with ``controller.tau_c_s`` set to ``tau_s``, all else kept.
-
-    The edit is made on the text, not by re-dumping the YAML, so comments, key order and
-    spacing survive: the value on the ``controller:`` block's ``tau_c_s:`` line is
-    replaced (its comment kept); if the block has no such key it is added as the block's
-    last key; if there is no ``controller:`` block, one is appended.
-
-    Raises
-    ------
-    UsageError
-        When the file is not a YAML mapping, writes ``controller`` in flow style, or the
-        edited text would not read back with the new value and everything else unchanged.
-    """
-    try:
-        # Strict: with a key twice the edit could land in the block the reader ignores.
-        before = parse_yaml(text) if text.strip() else {}
-    except yaml.YAMLError as exc:
-        raise UsageError(f"the config is not valid YAML: {exc}") from exc
-    if before is None:
-        before = {}
-    if not isinstance(before, dict):
-        raise UsageError("the config must hold a mapping at the top level")
-    value = format_tau(tau_s)
-    newline = "\r\n" if "\r\n" in text else "\n"
-    lines = text.splitlines(keepends=True)
-
-    block = _find_controller_block(lines)
-    if block is None:
-        tail = "" if not text or text.endswith(("\n", "\r")) else newline
-        edited = (
-            f"{text}{tail}controller:{newline}  tau_c_s: {value}"
-            f"    # measured by seatctl calibrate-delay{newline}"
-        )
-    else:
-        head, end = block
-        edited = _edit_block(lines, head, end, value, newline)
-    _check_edit(before, edited, tau_s)
-    return edited
-
-
-def _find_controller_block(lines: list[str]) -> tuple[int, int] | None:
-    """Index of the top-level ``controller:`` line and one past its block's last line."""
-    for i, line in enumerate(lines):
-        m = _TOP_KEY.match(line)
-        if m is None or m.group("key") != "controller":
-            continue
-        rest = m.group("rest").strip()
-        if rest and not rest.startswith("#") and rest not in ("null", "~", "{}"):
-            raise UsageError(
-                "the config writes 'controller:' in flow style or with anchors; "
-                "set controller.tau_c_s by hand"
-            )
-        end = i + 1
-        for j in range(i + 1, len(lines)):
-            body = lines[j].strip()
-            if not body:
-                continue
-            if lines[j][0] in " \t":
-                end = j + 1  # an indented line: still inside the block
-            elif body.startswith("#"):
-                continue  # a comment at column 0 does not end a YAML block
-            else:
-                break
-        return i, end
-    return None
-
-
-def _edit_block(lines: list[str], head: int, end: int, value: str, newline: str) -> str:
-    child_indent: str | None = None
-    for j in range(head + 1, end):
-        stripped = lines[j].lstrip(" ")
-        if stripped.strip() and not stripped.startswith("#"):
-            child_indent = lines[j][: len(lines[j]) - len(stripped)]
-            break
-    if child_indent is not None:
-        for j in range(head + 1, end):
-            m = _TAU_LINE.match(lines[j])
-            if m is None or m.group("indent") != child_indent:
-                continue
-            old = m.group("value")
-            gap = m.group("gap")
-            if m.group("comment"):
-                # Keep the comment in its column when the new value fits.
-                gap = " " * max(1, len(old) + len(gap) - len(value))
-            lines[j] = (
-                f"{m.group('indent')}tau_c_s{m.group('sep')}{value}"
-                f"{gap if m.group('comment') else ''}{m.group('comment') or ''}"
-                f"{m.group('nl') or ''}"
-            )
-            return "".join(lines)
-    indent = child_indent if child_indent is not None else "  "
-    # After the block's last content line, so trailing comments and blank lines stay put.
-    last = head
-    for j in range(head + 1, end):
-        body = lines[j].strip()
-        if body and not body.startswith("#"):
-            last = j
-    if not lines[last].endswith(("\n", "\r")):
-        lines[last] += newline
-    m = _TOP_KEY.match(lines[head])
-    if m is not None and m.group("rest").split("#")[0].strip():
-        # `controller: null` / `{}`: the key gets a block, the comment stays.
-        comment = m.group("rest").partition("#")[2]
-        lines[head] = f"controller:{'  #' + comment if comment else ''}{newline}"
-    lines.insert(
-        last + 1, f"{indent}tau_c_s: {value}    # measured by seatctl calibrate-delay{newline}"
-    )
-    return "".join(lines)
-
-
-def _check_edit(before: dict[str, Any], edited: str, tau_s: float) -> None:
-    try:
-        after = yaml.safe_load(edited)
-    except yaml.YAMLError as exc:  # pragma: no cover - a bug in the edit, not user input
-        raise UsageError(
-            f"editing the config produced invalid YAML ({exc}); file not written"
-        ) from exc
-    expected = dict(before)
-    controller = dict(before.get("controller") or {})
-    controller["tau_c_s"] = float(format_tau(tau_s))
-    expected["controller"] = controller
-    if not isinstance(after, dict) or after != expected:
-        raise UsageError(
-            "could not set controller.tau_c_s without changing other keys; "
-            "file not written (set it by hand)"
-        )

@@ -19,7 +19,6 @@ picked per excitation class.
 from __future__ import annotations
 
 import math
-import re
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -27,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from seatctl.campaign.executors import Executor
@@ -36,6 +34,7 @@ from seatctl.campaign.spec import ROW_ERROR, TuneSpec, config_digest, run_id
 from seatctl.config import Config, default_config_path, flatten, load_config, with_overrides
 from seatctl.errors import SeatctlError, UsageError
 from seatctl.progress import Progress
+from seatctl.yaml_edit import edit_yaml_file
 
 #: Objective of a gain vector that cannot be configured or gives a non-finite metric;
 #: finite, so the optimiser's population statistics stay finite too.
@@ -385,64 +384,18 @@ def run_tune(
 
 # --------------------------------------------------------------------------- outputs
 
-_LINE = re.compile(
-    r"^(?P<indent>\s*)(?P<key>[A-Za-z_][\w-]*):(?P<sep>\s*)(?P<value>[^#\n]*?)"
-    r"(?P<comment>\s+#.*)?$"
-)
-
-
-def replace_yaml_values(text: str, values: Mapping[str, Any]) -> tuple[str, set[str]]:
-    """Replace the values of dotted keys in block-style YAML text, keeping its comments.
-
-    Returns the new text and the keys it found; a key it did not find (absent from the
-    file, or written in flow style) is left for the caller to add.
-    """
-    stack: list[tuple[int, str]] = []
-    found: set[str] = set()
-    out = []
-    for line in text.splitlines(keepends=True):
-        body = line.rstrip("\n")
-        m = _LINE.match(body)
-        if m is None or body.lstrip().startswith("#"):
-            out.append(line)
-            continue
-        indent = len(m["indent"])
-        while stack and stack[-1][0] >= indent:
-            stack.pop()
-        dotted = ".".join([k for _, k in stack] + [m["key"]])
-        if m["value"].strip() == "":
-            stack.append((indent, m["key"]))
-        elif dotted in values:
-            found.add(dotted)
-            new = yaml.safe_dump(values[dotted], default_flow_style=True).strip()
-            new = new.removesuffix("\n...").strip()
-            body = f"{m['indent']}{m['key']}:{m['sep'] or ' '}{new}{m['comment'] or ''}"
-            line = body + ("\n" if line.endswith("\n") else "")
-        out.append(line)
-    return "".join(out), found
-
 
 def write_tuned_config(
     spec: TuneSpec, tuned: Mapping[str, float], path: Path, note: str = ""
 ) -> Path:
     """Write a copy of the spec's base config file with the tuned gains (YAML).
 
-    Comments and layout are kept; the controller's name is set to the tuned one. The
-    written file is loaded back and checked to hold exactly the tuned values.
+    Comments and layout are kept (:mod:`seatctl.yaml_edit`); the controller's name is set
+    to the tuned one. The file is read back before it is put in place and must hold exactly
+    the tuned values.
     """
     source = Path(spec.config_path) if spec.config_path else default_config_path()
-    text = source.read_text(encoding="utf-8")
     values: dict[str, Any] = {"controller.name": spec.controller, **tuned}
-    new_text, found = replace_yaml_values(text, values)
-    missing = {k: v for k, v in values.items() if k not in found}
-    if missing:
-        # Keys the file does not spell out: rewrite it from the parsed mapping instead.
-        from seatctl.config import apply_override, read_yaml
-
-        raw = read_yaml(source)
-        for k, v in values.items():
-            apply_override(raw, k.split("."), v)
-        new_text = yaml.safe_dump(raw, sort_keys=False)
     header = (
         f"# Tuned by `seatctl tune` from {source.name}: "
         + ", ".join(f"{k}={v:.6g}" for k, v in tuned.items())
@@ -450,14 +403,18 @@ def write_tuned_config(
     )
     if note:
         header += "".join(f"# {line}\n" for line in note.splitlines())
-    path.write_text(header + new_text, encoding="utf-8")
-    check = flatten(load_config(path))
-    for k, v in values.items():
-        if check[k] != v and not (
-            isinstance(v, float) and math.isclose(check[k], v, rel_tol=1e-12)
-        ):
-            raise SeatctlError(f"{path}: {k} reads back as {check[k]!r}, not {v!r}")
-    return path
+
+    def check(written: Path) -> None:
+        back = flatten(load_config(written))
+        for k, v in values.items():
+            if back[k] != v and not (
+                isinstance(v, float) and math.isclose(back[k], v, rel_tol=1e-12)
+            ):
+                raise SeatctlError(f"{path}: {k} reads back as {back[k]!r}, not {v!r}")
+
+    return edit_yaml_file(
+        source, values, target=path, header=header, added_comment="set by seatctl tune", check=check
+    )
 
 
 def write_tune_report(spec: TuneSpec, result: TuneResult, path: Path, executor_text: str) -> Path:

@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -332,33 +330,25 @@ def run(args: argparse.Namespace) -> int:
 def write_config(source: str | None, target: Path, tau_s: float) -> Path:
     """Copy the config (``--config`` or the packaged default) into ``target`` with tau_c set.
 
-    Written atomically (a temporary file renamed over the target), and read back through
-    the config schema before it replaces anything.
+    Comments, key order and every other value are kept (:mod:`seatctl.yaml_edit`); the file
+    is written atomically and read back through the config schema before it replaces
+    anything.
     """
-    from seatctl.calibration import set_tau_in_yaml
+    from seatctl.calibration import format_tau
     from seatctl.config import default_config_path, load_config
-    from seatctl.textfile import MAX_YAML_BYTES, read_user_text
+    from seatctl.yaml_edit import edit_yaml_file
 
     src = Path(source) if source is not None else default_config_path()
-    text = read_user_text(src, max_bytes=MAX_YAML_BYTES, what="a YAML config file")
-    edited = set_tau_in_yaml(text, tau_s)
     try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    except OSError as exc:
-        raise UsageError(f"--write-config {target}: cannot write ({exc.strerror})") from None
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(edited)
-        load_config(tmp)  # the schema must accept what we are about to install
-        if target.exists():
-            os.chmod(tmp, target.stat().st_mode & 0o7777)
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise UsageError(f"--write-config {target}: cannot write ({exc.strerror})") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return target
+        return edit_yaml_file(
+            src,
+            {"controller.tau_c_s": float(format_tau(tau_s))},
+            target=target,
+            added_comment="measured by seatctl calibrate-delay",
+            check=load_config,
+        )
+    except UsageError as exc:
+        raise UsageError(f"--write-config {target}: {exc}") from None
 
 
 def _fmt(value: Any, scale: float = 1.0, digits: int = 4) -> str:

@@ -27,13 +27,13 @@ from seatctl.calibration import (
     flatness,
     format_tau,
     refine_grid,
-    set_tau_in_yaml,
     tau_for_delay,
     tau_grid,
 )
 from seatctl.config import Config, default_config_path, load_config, with_overrides
 from seatctl.delay_probe import ProbeOutcome, ProbeRecord
 from seatctl.errors import ConfigError, UsageError
+from seatctl.yaml_edit import edit_yaml_text
 
 #: Short runs for the tests that check bookkeeping rather than the optimum.
 FAST: dict[str, Any] = {"settle_s": 2.0, "measure_s": 4.0}
@@ -474,6 +474,16 @@ def test_stop_during_the_identification_trial_ends_safely_with_no_sweep_and_no_d
 # -- writing tau_c into a config -----------------------------------------------------
 
 
+def set_tau_in_yaml(text: str, tau_s: float) -> str:
+    """The edit ``calibrate-delay --write-config`` makes (seatctl.commands.calibrate_delay)."""
+    return edit_yaml_text(
+        text,
+        {"controller.tau_c_s": float(format_tau(tau_s))},
+        where="c.yaml",
+        added_comment="measured by seatctl calibrate-delay",
+    )
+
+
 def test_tau_is_formatted_without_float_noise() -> None:
     assert format_tau(0.043000000000000003) == "0.043"
     assert format_tau(0.04) == "0.040"
@@ -506,8 +516,8 @@ def test_value_is_replaced_with_its_comment_in_place() -> None:
 
 def test_key_is_added_to_a_controller_block_without_it() -> None:
     text = (
-        "# rig config\nplant:\n  mass_kg: 70   # driver\ncontroller:\n    name: abcc\n"
-        "    # gains\n    k1: 12\n\n# next section\nwatchdog:\n  i_max_a: 1.5\n"
+        "# rig config\nplant:\n    mass_kg: 70   # driver\ncontroller:\n    name: abcc\n"
+        "    # gains\n    k1: 12\n\n# next section\nwatchdog:\n    i_max_a: 1.5\n"
     )
     edited = set_tau_in_yaml(text, 0.038)
     assert any(line.startswith("    tau_c_s: 0.038") for line in edited.splitlines())
@@ -535,7 +545,14 @@ def test_null_controller_and_crlf_files_are_edited_in_their_own_style() -> None:
     assert yaml.safe_load(edited)["controller"] == {"tau_c_s": 0.03}
     assert "# defaults" in edited
     crlf = "controller:\r\n  name: abcc\r\n  tau_c_s: 0.040\r\n"
-    assert set_tau_in_yaml(crlf, 0.05) == "controller:\r\n  name: abcc\r\n  tau_c_s: 0.050\r\n"
+    assert set_tau_in_yaml(crlf, 0.05) == "controller:\r\n  name: abcc\r\n  tau_c_s: 0.05\r\n"
+
+
+def test_a_file_ruamel_cannot_reproduce_is_refused_naming_it() -> None:
+    # Mixed indentation: a round trip would re-indent lines the edit does not touch.
+    text = "plant:\n  mass_kg: 70\ncontroller:\n    name: abcc\n"
+    with pytest.raises(UsageError, match=r"c\.yaml: cannot edit this file"):
+        set_tau_in_yaml(text, 0.04)
 
 
 def test_nested_tau_keys_elsewhere_are_left_alone() -> None:
@@ -545,9 +562,10 @@ def test_nested_tau_keys_elsewhere_are_left_alone() -> None:
     assert parsed["controller"]["tau_c_s"] == 0.02
 
 
-def test_flow_style_controller_is_refused() -> None:
-    with pytest.raises(UsageError, match="by hand"):
-        set_tau_in_yaml("controller: {name: abcc, tau_c_s: 0.04}\n", 0.05)
+def test_flow_style_controller_is_edited_in_flow_style() -> None:
+    # The hand-written editor refused flow style; ruamel.yaml keeps it.
+    edited = set_tau_in_yaml("controller: {name: abcc, tau_c_s: 0.04}  # rig\n", 0.05)
+    assert edited == "controller: {name: abcc, tau_c_s: 0.05}  # rig\n"
 
 
 def test_compensated_delay_inverts_the_prediction_phase_advance() -> None:

@@ -12,10 +12,11 @@ import pytest
 import yaml
 
 from seatctl.campaign.spec import parse_tune
-from seatctl.campaign.tune import GainObjective, replace_yaml_values
+from seatctl.campaign.tune import GainObjective
 from seatctl.cli import main
 from seatctl.config import default_config_path, flatten, load_config, with_overrides
 from seatctl.simulation import simulate
+from seatctl.yaml_edit import edit_yaml_text
 
 
 def tiny_tune(**changes: Any) -> dict[str, Any]:
@@ -69,8 +70,7 @@ def test_normalised_objective_of_the_references_is_the_weight_sum() -> None:
 
 def test_yaml_rewrite_keeps_comments_and_finds_nested_keys() -> None:
     text = default_config_path().read_text()
-    new, found = replace_yaml_values(text, {"controller.k1": 12.5, "plant.damper.k1": 400.0})
-    assert found == {"controller.k1", "plant.damper.k1"}
+    new = edit_yaml_text(text, {"controller.k1": 12.5, "plant.damper.k1": 400.0}, where="paper")
     assert new.count("\n") == text.count("\n")
     assert sum(line.lstrip().startswith("#") for line in new.splitlines()) == sum(
         line.lstrip().startswith("#") for line in text.splitlines()
