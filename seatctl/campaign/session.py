@@ -9,11 +9,14 @@ error) flushes the rows it has and writes ``summary.json`` saying how far it got
 from __future__ import annotations
 
 import datetime as dt
+import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
+
+from tqdm import tqdm
 
 from seatctl import __version__
 from seatctl.campaign.executors import Executor
@@ -21,7 +24,6 @@ from seatctl.campaign.results import ResultStore, row_schema
 from seatctl.campaign.runner import run_one, tasks_for
 from seatctl.campaign.spec import ROW_ERROR, CampaignSpec, config_digest
 from seatctl.errors import UsageError
-from seatctl.progress import Progress
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,7 +177,15 @@ def run_campaign(
     status = "failed"
     t0 = time.monotonic()
     bar = (
-        Progress(len(todo), f"{spec.name}", force=bool(progress)) if progress is not False else None
+        tqdm(
+            total=len(todo),
+            desc=spec.name,
+            file=sys.stderr,
+            # None: only on a terminal; True: also on a pipe (a CI log that wants it).
+            disable=None if progress is None else not progress,
+        )
+        if progress is not False
+        else None
     )
     try:
         for row in executor.imap_unordered(run_one, tasks):

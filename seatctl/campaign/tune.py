@@ -19,6 +19,7 @@ picked per excitation class.
 from __future__ import annotations
 
 import math
+import sys
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -27,13 +28,13 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from tqdm import tqdm
 
 from seatctl.campaign.executors import Executor
 from seatctl.campaign.runner import RunTask, run_one, simulate_metrics
 from seatctl.campaign.spec import ROW_ERROR, TuneSpec, config_digest, run_id
 from seatctl.config import Config, default_config_path, flatten, load_config, with_overrides
 from seatctl.errors import SeatctlError, UsageError
-from seatctl.progress import Progress
 from seatctl.yaml_edit import edit_yaml_file
 
 #: Objective of a gain vector that cannot be configured or gives a non-finite metric;
@@ -311,7 +312,12 @@ def run_tune(
     n_iter = spec.maxiter if maxiter is None else maxiter
     n_pop = spec.popsize if popsize is None else popsize
     bar = (
-        Progress(n_iter, "tune generations", force=bool(progress))
+        tqdm(
+            total=n_iter,
+            desc="tune generations",
+            file=sys.stderr,
+            disable=None if progress is None else not progress,
+        )
         if progress is not False
         else None
     )
@@ -354,7 +360,12 @@ def run_tune(
     tasks = heldout_tasks(spec, tuned, metric_names)
     rows = []
     bar2 = (
-        Progress(len(tasks), "held-out runs", force=bool(progress))
+        tqdm(
+            total=len(tasks),
+            desc="held-out runs",
+            file=sys.stderr,
+            disable=None if progress is None else not progress,
+        )
         if progress is not False
         else None
     )

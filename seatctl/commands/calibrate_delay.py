@@ -207,6 +207,8 @@ def parse_weights(text: str) -> tuple[float, float]:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl calibrate-delay``."""
+    from tqdm import tqdm
+
     from hal import available_backends
     from seatctl.calibration import (
         DaemonRunner,
@@ -220,7 +222,6 @@ def run(args: argparse.Namespace) -> int:
     from seatctl.commands.numeric import check_option
     from seatctl.commands.outputs import check_output_file, prepare_output_dir
     from seatctl.errors import ConfigError
-    from seatctl.progress import Progress
 
     extra = [] if args.backend is None else [f"backend.name={args.backend}"]
     config = config_from_args(args, extra)
@@ -258,7 +259,12 @@ def run(args: argparse.Namespace) -> int:
     if args.repeats < 0:
         raise UsageError(f"--repeats must be >= 0, got {args.repeats}")
     probes = 1 if args.probe > 0 else 0
-    bar = Progress(probes + refs + len(grid) + expected_fine + args.repeats, "calibrate-delay")
+    bar = tqdm(
+        total=probes + refs + len(grid) + expected_fine + args.repeats,
+        desc="calibrate-delay",
+        file=sys.stderr,
+        disable=None,  # only on a terminal: stdout carries the table or the JSON
+    )
 
     def on_trial(trial: Trial) -> None:
         bar.update()

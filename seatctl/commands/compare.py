@@ -37,14 +37,16 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl compare``."""
+    from tqdm import tqdm
+
     from seatctl.comparison import plan, run_comparison
     from seatctl.comparison_report import claims, write_report
-    from seatctl.progress import Progress
 
     config = config_from_args(args)
     out = prepare_output_dir("--out", args.out)
     total = len(plan(config, quick=args.quick))
-    with Progress(total, "compare", force=sys.stderr.isatty()) as bar:
+    # On stderr and only on a terminal: stdout carries the report path or the JSON.
+    with tqdm(total=total, desc="compare", file=sys.stderr, disable=None) as bar:
         result = run_comparison(config, quick=args.quick, progress=bar.update)
     report = write_report(result, out, plots=not args.no_plots)
     rows = claims(result)

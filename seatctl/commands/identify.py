@@ -7,11 +7,13 @@ the work is done by :mod:`seatctl.identify`, this module parses, prints and writ
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import yaml
+from tqdm import tqdm
 
 from seatctl.commands.common import add_config_options, config_from_args, print_json, print_table
 from seatctl.commands.numeric import check_option
@@ -29,7 +31,6 @@ from seatctl.identify.datasets import (
 from seatctl.identify.inverse_check import check_inverse
 from seatctl.identify.spring_fit import SpringFit, fit_spring
 from seatctl.model.damper import damper_params
-from seatctl.progress import Progress
 
 
 def register(sub: Any) -> None:
@@ -178,6 +179,11 @@ def _add_fit_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _quiet(args: argparse.Namespace) -> bool | None:
+    # tqdm's ``disable``: None draws only on a terminal, False also on a pipe.
+    return False if args.progress else None
+
+
 def _fragment(section: str, values: Mapping[str, float], header: list[str]) -> str:
     body = yaml.safe_dump({"plant": {section: dict(values)}}, sort_keys=False)
     return "".join(f"# {line}\n" for line in header) + body
@@ -253,7 +259,9 @@ def run_damper(args: argparse.Namespace) -> int:
     check_option("--seed", args.seed, 0, 2**63 - 1)
     _check_velocity_window(args)
     tests = load_tests(args.files, current_a=args.current, velocity_window_s=args.velocity_window)
-    with Progress(args.starts, "identify damper", force=args.progress) as bar:
+    with tqdm(
+        total=args.starts, desc="identify damper", file=sys.stderr, disable=_quiet(args)
+    ) as bar:
         fit = fit_damper(
             tests,
             holdout=args.holdout,
@@ -347,7 +355,7 @@ def run_spring(args: argparse.Namespace) -> int:
     _check_outputs(args)
     _check_velocity_window(args)
     tests = load_tests(args.files, require_current=False, velocity_window_s=args.velocity_window)
-    with Progress(1, "identify spring", force=args.progress) as bar:
+    with tqdm(total=1, desc="identify spring", file=sys.stderr, disable=_quiet(args)) as bar:
         fit = fit_spring(tests, holdout=args.holdout)
         bar.update()
     fragment = _spring_fragment(fit)

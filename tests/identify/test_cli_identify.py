@@ -101,7 +101,7 @@ def test_full_real_fit_through_the_console_script(tmp_path: Path) -> None:
     payload = json.loads(proc.stdout)
     assert payload["median_nrmse"] <= 0.08 and payload["max_nrmse"] <= 0.15
     assert payload["n_starts_agreeing"] == 6
-    assert "ETA" in proc.stderr
+    assert "identify damper" in proc.stderr and "6/6" in proc.stderr  # the forced bar
     check = subprocess.run(
         [
             sys.executable,
