@@ -12,6 +12,7 @@ from hal.errors import (
     HalTimeoutError,
 )
 from hal.registry import available_backends, backend_class
+from hal.resource import Resource
 from hal.sample import Sample, SampleStatus
 
 __all__ = [
@@ -23,6 +24,7 @@ __all__ = [
     "HalError",
     "HalProtocolError",
     "HalTimeoutError",
+    "Resource",
     "Sample",
     "SampleStatus",
     "SensorPort",

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from types import TracebackType
 from typing import Any, Self
 
+from hal.resource import Resource
 from hal.sample import Sample
 
 
@@ -75,7 +75,7 @@ class CurrentPort(ABC):
         """Latest amplifier status."""
 
 
-class Backend(ABC):
+class Backend(Resource):
     """Owns one :class:`SensorPort` and one :class:`CurrentPort`.
 
     Lifecycle: construct (configure) -> :meth:`open` -> use -> :meth:`close`. ``close``
@@ -112,20 +112,8 @@ class Backend(ABC):
         """Diagnostic counters (rejected packets by reason, bus errors, ...)."""
         return {}
 
-    def report_host_state(self, safe: bool, trips: int) -> None:  # noqa: B027 - optional
+    def report_host_state(self, safe: bool, trips: int) -> None:
         """Told before each write whether the host's watchdog holds the safe state and how
         many trips it has counted; links whose command carries them (the UDP command
         packet's flags and trips fields) keep them for the next write. While ``safe`` a
         backend holds the amplifier's E/S low (every built-in one does), until it clears."""
-
-    def __enter__(self) -> Self:
-        self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()

@@ -57,11 +57,11 @@ import multiprocessing
 import time
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
-from types import TracebackType
-from typing import Any, Protocol, Self
+from typing import Any, Protocol
 
 import numpy as np
 
+from hal.resource import Resource
 from seatctl.campaign.executors import LocalExecutor
 from seatctl.config import Config, with_overrides
 from seatctl.controllers import CALIBRATABLE
@@ -670,7 +670,7 @@ def warm_simulator() -> None:
     _simulate_outcome(with_overrides(config, {"controller.name": "abcc"}))
 
 
-class SimulatorRunner:
+class SimulatorRunner(Resource):
     """Trials on the simulated plant, in parallel over the machine's cores.
 
     Each trial is :func:`seatctl.simulation.simulate` (the shared compiled closed loop) in
@@ -690,7 +690,8 @@ class SimulatorRunner:
         self.stopped_by: str | None = None
         self._pool: LocalExecutor | None = None
 
-    def __enter__(self) -> Self:
+    def open(self) -> None:
+        """Compile the kernels once and start the worker pool."""
         # Compile into the on-disk cache once here, so the workers only load it instead of
         # all compiling at the same time.
         warm_simulator()
@@ -704,14 +705,9 @@ class SimulatorRunner:
                 start_method="fork" if "fork" in methods else "spawn",
                 warm_up=warm_simulator,
             )
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """Stop the worker pool."""
         if self._pool is not None:
             self._pool.close()
             self._pool = None
@@ -759,7 +755,7 @@ class SimulatorRunner:
         return outcome
 
 
-class DaemonRunner:
+class DaemonRunner(Resource):
     """Trials through the real daemon (:func:`~seatctl.runtime.loop.run_daemon`), one by one.
 
     Each trial opens the backend, activates (offsets at 0 A), runs the controller with the
@@ -798,22 +794,18 @@ class DaemonRunner:
         self._trials_run = 0
         self._guard: Any = None
 
-    def __enter__(self) -> Self:
+    def open(self) -> None:
+        """Turn SIGINT/SIGTERM into a stop request for the trials (``handle_signals``)."""
         if self.handle_signals:
             from seatctl.runtime.loop import stop_on_signals
 
             self._guard = stop_on_signals(self.stop)
             self._guard.__enter__()
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """Give the signal handlers back."""
         if self._guard is not None:
-            self._guard.__exit__(exc_type, exc, tb)
+            self._guard.__exit__(None, None, None)
             self._guard = None
 
     def _pause(self) -> None:

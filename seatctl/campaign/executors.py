@@ -20,6 +20,7 @@ from collections.abc import Callable, Generator, Iterable, Iterator
 from types import TracebackType
 from typing import Any, Protocol, TypeVar
 
+from hal.resource import Resource
 from seatctl.errors import UsageError
 
 T = TypeVar("T")
@@ -81,7 +82,7 @@ def _local_worker_init(warm_up: Callable[[], None]) -> None:
     warm_up()
 
 
-class LocalExecutor:
+class LocalExecutor(Resource):
     """This machine's cores through a process pool.
 
     Parameters
@@ -160,23 +161,12 @@ class LocalExecutor:
         """Cancel what has not started and wait for the running tasks."""
         self._pool.shutdown(wait=True, cancel_futures=True)
 
-    def __enter__(self) -> LocalExecutor:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
     def __getstate__(self) -> Any:
         # scipy may pickle its map along with the solver; the pool itself never travels.
         raise TypeError("LocalExecutor cannot be pickled")
 
 
-class DaskExecutor:
+class DaskExecutor(Resource):
     """A Dask cluster through ``dask.distributed``'s Client.
 
     Parameters
@@ -290,17 +280,6 @@ class DaskExecutor:
         self._client.close()
         if self._cluster is not None:
             self._cluster.close()
-
-    def __enter__(self) -> DaskExecutor:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def __getstate__(self) -> Any:
         raise TypeError("DaskExecutor cannot be pickled")

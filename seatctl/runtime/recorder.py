@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from hal.resource import Resource
 from seatctl import __version__
 from seatctl.config import Config, flatten, to_dict
 from seatctl.errors import InputFileError
@@ -259,7 +260,7 @@ class RecorderStats:
         return bool(self.writer_error)
 
 
-class Recorder:
+class Recorder(Resource):
     """Append one float64 row per tick to an HDF5 file written by a recorder process.
 
     The loop calls :meth:`append` with its preallocated row; the row is copied into the
@@ -653,12 +654,6 @@ class Recorder:
     def writer_error(self) -> str:
         """The first error of the recording, empty while none."""
         return self.stats().writer_error
-
-    def __enter__(self) -> Recorder:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _start_writer(fd: int) -> subprocess.Popen[bytes]:

@@ -15,6 +15,8 @@ import socket
 from collections.abc import Mapping
 from typing import Any
 
+from hal.resource import Resource
+
 __all__ = ["SdNotifier", "watchdog_interval_s"]
 
 
@@ -54,7 +56,7 @@ def watchdog_interval_s(env: Mapping[str, str] | None = None) -> float | None:
     return value * 1e-6 if value > 0 else None
 
 
-class SdNotifier:
+class SdNotifier(Resource):
     """Send ``READY=1``, ``WATCHDOG=1``, ``STATUS=...`` and ``STOPPING=1`` to systemd.
 
     A no-op when ``NOTIFY_SOCKET`` is unset (running by hand, in tests, in CI).
@@ -165,12 +167,6 @@ class SdNotifier:
         if self._sock is not None:
             self._sock.close()
             self._sock = None
-
-    def __enter__(self) -> SdNotifier:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def _failed(self, reason: str) -> None:
         self.errors += 1
