@@ -50,6 +50,8 @@ def fld(
         Inclusive bounds for numbers (``lo_open`` makes the lower bound exclusive).
     choices
         Allowed strings.
+    lo_open
+        The lower bound is excluded: a value equal to ``lo`` is refused.
     doc
         One line shown in error messages and in the README's key table.
     """

@@ -30,6 +30,8 @@ def check_option(
         Its parsed value.
     lo, hi
         Allowed range, inclusive (``lo_open`` makes the lower end exclusive).
+    lo_open
+        The lower end is excluded: ``value`` must be above ``lo``.
     unit
         Unit for the message (``s``, ``Hz``).
 

@@ -61,6 +61,9 @@ def control_tick(
         (0 in the simulator, where every tick has its sample).
     ideal
         ``est`` already holds the true state (simulator analysis only): skip the estimator.
+    acc_seat, acc_base, rel_disp
+        The sample's channels: seat and base acceleration [m/s²], relative
+        displacement [m].
     overrun, amplifier_fault
         Passed to the watchdog.
     est, rec

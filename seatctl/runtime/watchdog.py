@@ -136,6 +136,9 @@ def watchdog_step(
     sample_age_s
         Age of the newest sample on the host's clock [s] (0 for one that just arrived);
         at ``p.stale_age_s`` or older the data is stale, whatever ``fresh`` says.
+    acc_seat, acc_base, rel_disp
+        The newest sample's channels [m/s², m/s², m], checked against the plausibility
+        limits.
     command_a
         The controller's output (or, without a fresh sample, its last output).
     overrun
