@@ -15,6 +15,7 @@ from hal.errors import (
 from hal.limits import I_MAX_HARD_LIMIT_A
 from hal.peer import FakePeer
 from hal.registry import available_backends, backend_class, backend_settings, fake_peer_class
+from hal.resource import Resource
 from hal.sample import Sample, SampleStatus
 from hal.settings import HostLimits, SettingsError, setting, settings_section
 
@@ -31,6 +32,7 @@ __all__ = [
     "HalProtocolError",
     "HalTimeoutError",
     "HostLimits",
+    "Resource",
     "Sample",
     "SampleStatus",
     "SeatModel",

@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +34,8 @@ EXIT_INTERRUPTED = 130
 
 def register(sub: Any) -> None:
     """Add the ``calibrate-delay`` subcommand."""
-    from seatctl.studies.calibrate_delay import ACC_METRICS, CALIBRATABLE, DISP_METRICS
+    from seatctl.config.controllers import CALIBRATABLE
+    from seatctl.studies.calibrate_delay import ACC_METRICS, DISP_METRICS
 
     p = sub.add_parser(
         "calibrate-delay",
@@ -208,11 +207,12 @@ def parse_weights(text: str) -> tuple[float, float]:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl calibrate-delay``."""
+    from tqdm import tqdm
+
     from hal import available_backends
     from seatctl.commands.numeric import check_option
     from seatctl.commands.outputs import check_output_file, prepare_output_dir
     from seatctl.errors import ConfigError
-    from seatctl.progress import Progress
     from seatctl.studies.calibrate_delay import (
         DaemonRunner,
         Score,
@@ -259,7 +259,12 @@ def run(args: argparse.Namespace) -> int:
     if args.repeats < 0:
         raise UsageError(f"--repeats must be >= 0, got {args.repeats}")
     probes = 1 if args.probe > 0 else 0
-    bar = Progress(probes + refs + len(grid) + expected_fine + args.repeats, "calibrate-delay")
+    bar = tqdm(
+        total=probes + refs + len(grid) + expected_fine + args.repeats,
+        desc="calibrate-delay",
+        file=sys.stderr,
+        disable=None,  # only on a terminal: stdout carries the table or the JSON
+    )
 
     def on_trial(trial: Trial) -> None:
         bar.update()
@@ -331,33 +336,25 @@ def run(args: argparse.Namespace) -> int:
 def write_config(source: str | None, target: Path, tau_s: float) -> Path:
     """Copy the config (``--config`` or the packaged default) into ``target`` with tau_c set.
 
-    Written atomically (a temporary file renamed over the target), and read back through
-    the config schema before it replaces anything.
+    Comments, key order and every other value are kept (:mod:`seatctl.config.yaml_edit`); the file
+    is written atomically and read back through the config schema before it replaces
+    anything.
     """
     from seatctl.config import default_config_path, load_config
-    from seatctl.io.textfile import MAX_YAML_BYTES, read_user_text
-    from seatctl.studies.calibrate_delay import set_tau_in_yaml
+    from seatctl.config.yaml_edit import edit_yaml_file
+    from seatctl.studies.calibrate_delay import format_tau
 
     src = Path(source) if source is not None else default_config_path()
-    text = read_user_text(src, max_bytes=MAX_YAML_BYTES, what="a YAML config file")
-    edited = set_tau_in_yaml(text, tau_s)
     try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-    except OSError as exc:
-        raise UsageError(f"--write-config {target}: cannot write ({exc.strerror})") from None
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(edited)
-        load_config(tmp)  # the schema must accept what we are about to install
-        if target.exists():
-            os.chmod(tmp, target.stat().st_mode & 0o7777)
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise UsageError(f"--write-config {target}: cannot write ({exc.strerror})") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-    return target
+        return edit_yaml_file(
+            src,
+            {"controller.tau_c_s": float(format_tau(tau_s))},
+            target=target,
+            added_comment="measured by seatctl calibrate-delay",
+            check=load_config,
+        )
+    except UsageError as exc:
+        raise UsageError(f"--write-config {target}: {exc}") from None
 
 
 def _fmt(value: Any, scale: float = 1.0, digits: int = 4) -> str:
@@ -472,9 +469,11 @@ def print_report(payload: dict[str, Any]) -> None:
             f"{_fmt(row['rms_rd'], 1e3):>9} {_fmt(row['rd_pp'], 1e3):>8}"
         )
 
-    for name in ("passive", "abc"):
-        if payload[name] is not None:
-            line(name, payload[name])
+    # The reference rows, when measured: the passive seat and the uncompensated law.
+    if payload["passive"] is not None:
+        line("passive", payload["passive"])
+    if payload["abc"] is not None:
+        line("abc", payload["abc"])
     lo_hi = payload.get("flat_range_s") if payload.get("flat") else None
     for row in payload["table"]:
         mark = "*" if row["tau_s"] == payload["sweep_tau_s"] else " "

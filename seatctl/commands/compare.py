@@ -48,7 +48,8 @@ def _finite_or_none(value: float | None) -> float | None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``seatctl compare``."""
-    from seatctl.progress import Progress
+    from tqdm import tqdm
+
     from seatctl.studies.comparison import bound_cases, plan, run_comparison
     from seatctl.studies.comparison_report import claims, write_report
 
@@ -57,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     with_bounds = not args.no_bound
     total = len(plan(config, quick=args.quick))
     total += len(bound_cases(config, quick=args.quick)) if with_bounds else 0
-    with Progress(total, "compare", force=sys.stderr.isatty()) as bar:
+    # On stderr and only on a terminal: stdout carries the report path or the JSON.
+    with tqdm(total=total, desc="compare", file=sys.stderr, disable=None) as bar:
         result = run_comparison(
             config, quick=args.quick, progress=bar.update, with_bounds=with_bounds
         )

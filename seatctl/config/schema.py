@@ -25,6 +25,7 @@ from hal.errors import HalConfigurationError
 from hal.limits import I_MAX_HARD_LIMIT_A
 from hal.settings import HostLimits, SettingsError
 from seatctl.config.checks import run_config_checks
+from seatctl.config.controllers import CONTROLLERS
 from seatctl.config.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
 from seatctl.errors import ConfigError, InputFileError
 from seatctl.io.textfile import MAX_YAML_BYTES, read_user_text
@@ -53,6 +54,8 @@ def fld(
         Inclusive bounds for numbers (``lo_open`` makes the lower bound exclusive).
     choices
         Allowed strings.
+    lo_open
+        The lower bound is excluded: a value equal to ``lo`` is refused.
     doc
         One line shown in error messages and in the key table of docs/contracts/config.md.
     """
@@ -152,9 +155,6 @@ class EstimatorConfig:
         4.0, lo=0.0, lo_open=True, hi=100.0, doc="rel. velocity complementary crossover"
     )
     offset_window_s: float = fld(0.25, lo=0.0, hi=10.0, doc="seat at rest, offsets measured")
-
-
-CONTROLLERS = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
 
 
 @section

@@ -44,8 +44,8 @@ on the simulated plant through :func:`seatctl.kernels.simulation.simulate` in a 
 daemon's safe stop, with a pause at 0 A between them and SIGINT/SIGTERM ending the
 calibration safely with the finished trials kept.
 
-:func:`set_tau_in_yaml` writes the chosen tau_c into the text of a config file, leaving
-every other line (and its comments) as it was.
+:func:`format_tau` is how the chosen tau_c is written into a config file (by
+:mod:`seatctl.yaml_edit`, which keeps every other line and its comments).
 """
 
 from __future__ import annotations
@@ -54,27 +54,22 @@ import contextlib
 import itertools
 import math
 import multiprocessing
-import re
 import time
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
-from types import TracebackType
-from typing import Any, Protocol, Self
+from typing import Any, Protocol
 
 import numpy as np
-import yaml
 
+from hal.resource import Resource
 from seatctl.config import Config, with_overrides
-from seatctl.config.strict_yaml import parse_yaml
+from seatctl.config.controllers import CALIBRATABLE
 from seatctl.errors import ConfigError, SeatctlError, UsageError
 from seatctl.metrics.keys import METRIC_KEYS
 from seatctl.studies.delay_fit import DelayFit, fit_actuator_delay
 from seatctl.studies.delay_probe import ProbeOutcome, probe_config, run_probe
 from seatctl.studies.executors import LocalExecutor
 from seatctl.studies.trial_ending import Ending, ending_fields, left_energised
-
-#: Controllers whose delay parameter can be calibrated.
-CALIBRATABLE: tuple[str, ...] = ("abcc", "abcc-paper")
 
 #: Acceleration metrics the score may use (docs/design.md 11 names).
 ACC_METRICS: tuple[str, ...] = ("fw_rms", "acc_peak", "acc_pp", "vdv")
@@ -670,11 +665,12 @@ def warm_simulator() -> None:
             "estimator.offset_window_s": 0.01,
         },
     )
-    for controller in ("passive", "abcc"):
-        _simulate_outcome(with_overrides(config, {"controller.name": controller}))
+    # The two laws every calibration runs: the passive reference and the default law.
+    _simulate_outcome(with_overrides(config, {"controller.name": "passive"}))
+    _simulate_outcome(with_overrides(config, {"controller.name": "abcc"}))
 
 
-class SimulatorRunner:
+class SimulatorRunner(Resource):
     """Trials on the simulated plant, in parallel over the machine's cores.
 
     Each trial is :func:`seatctl.kernels.simulation.simulate` (the shared compiled closed loop) in
@@ -694,7 +690,8 @@ class SimulatorRunner:
         self.stopped_by: str | None = None
         self._pool: LocalExecutor | None = None
 
-    def __enter__(self) -> Self:
+    def open(self) -> None:
+        """Compile the kernels once and start the worker pool."""
         # Compile into the on-disk cache once here, so the workers only load it instead of
         # all compiling at the same time.
         warm_simulator()
@@ -708,14 +705,9 @@ class SimulatorRunner:
                 start_method="fork" if "fork" in methods else "spawn",
                 warm_up=warm_simulator,
             )
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """Stop the worker pool."""
         if self._pool is not None:
             self._pool.close()
             self._pool = None
@@ -763,7 +755,7 @@ class SimulatorRunner:
         return outcome
 
 
-class DaemonRunner:
+class DaemonRunner(Resource):
     """Trials through the real daemon (:func:`~seatctl.runtime.loop.run_daemon`), one by one.
 
     Each trial opens the backend, activates (offsets at 0 A), runs the controller with the
@@ -802,22 +794,18 @@ class DaemonRunner:
         self._trials_run = 0
         self._guard: Any = None
 
-    def __enter__(self) -> Self:
+    def open(self) -> None:
+        """Turn SIGINT/SIGTERM into a stop request for the trials (``handle_signals``)."""
         if self.handle_signals:
             from seatctl.runtime.loop import stop_on_signals
 
             self._guard = stop_on_signals(self.stop)
             self._guard.__enter__()
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
+        """Give the signal handlers back."""
         if self._guard is not None:
-            self._guard.__exit__(exc_type, exc, tb)
+            self._guard.__exit__(None, None, None)
             self._guard = None
 
     def _pause(self) -> None:
@@ -1200,13 +1188,7 @@ def default_runner(
     return DaemonRunner(pause_s)
 
 
-# -- writing the result into a config file --------------------------------------------
-
-_TOP_KEY = re.compile(r"^(?P<key>[A-Za-z_][\w-]*)[ \t]*:(?P<rest>[^\r\n]*)(?P<nl>\r?\n)?$")
-_TAU_LINE = re.compile(
-    r"^(?P<indent>[ ]+)tau_c_s(?P<sep>[ \t]*:[ \t]*)(?P<value>[^#\r\n]*?)(?P<gap>[ \t]*)"
-    r"(?P<comment>#[^\r\n]*)?(?P<nl>\r?\n)?$"
-)
+# -- the result as written into a config file -----------------------------------------
 
 
 def format_tau(tau_s: float) -> str:
@@ -1214,132 +1196,3 @@ def format_tau(tau_s: float) -> str:
     text = f"{tau_s:.6f}".rstrip("0")
     whole, _, frac = text.partition(".")
     return f"{whole}.{frac.ljust(3, '0')}"
-
-
-def set_tau_in_yaml(text: str, tau_s: float) -> str:
-    """Return the config text with ``controller.tau_c_s`` set to ``tau_s``, all else kept.
-
-    The edit is made on the text, not by re-dumping the YAML, so comments, key order and
-    spacing survive: the value on the ``controller:`` block's ``tau_c_s:`` line is
-    replaced (its comment kept); if the block has no such key it is added as the block's
-    last key; if there is no ``controller:`` block, one is appended.
-
-    Raises
-    ------
-    UsageError
-        When the file is not a YAML mapping, writes ``controller`` in flow style, or the
-        edited text would not read back with the new value and everything else unchanged.
-    """
-    try:
-        # Strict: with a key twice the edit could land in the block the reader ignores.
-        before = parse_yaml(text) if text.strip() else {}
-    except yaml.YAMLError as exc:
-        raise UsageError(f"the config is not valid YAML: {exc}") from exc
-    if before is None:
-        before = {}
-    if not isinstance(before, dict):
-        raise UsageError("the config must hold a mapping at the top level")
-    value = format_tau(tau_s)
-    newline = "\r\n" if "\r\n" in text else "\n"
-    lines = text.splitlines(keepends=True)
-
-    block = _find_controller_block(lines)
-    if block is None:
-        tail = "" if not text or text.endswith(("\n", "\r")) else newline
-        edited = (
-            f"{text}{tail}controller:{newline}  tau_c_s: {value}"
-            f"    # measured by seatctl calibrate-delay{newline}"
-        )
-    else:
-        head, end = block
-        edited = _edit_block(lines, head, end, value, newline)
-    _check_edit(before, edited, tau_s)
-    return edited
-
-
-def _find_controller_block(lines: list[str]) -> tuple[int, int] | None:
-    """Index of the top-level ``controller:`` line and one past its block's last line."""
-    for i, line in enumerate(lines):
-        m = _TOP_KEY.match(line)
-        if m is None or m.group("key") != "controller":
-            continue
-        rest = m.group("rest").strip()
-        if rest and not rest.startswith("#") and rest not in ("null", "~", "{}"):
-            raise UsageError(
-                "the config writes 'controller:' in flow style or with anchors; "
-                "set controller.tau_c_s by hand"
-            )
-        end = i + 1
-        for j in range(i + 1, len(lines)):
-            body = lines[j].strip()
-            if not body:
-                continue
-            if lines[j][0] in " \t":
-                end = j + 1  # an indented line: still inside the block
-            elif body.startswith("#"):
-                continue  # a comment at column 0 does not end a YAML block
-            else:
-                break
-        return i, end
-    return None
-
-
-def _edit_block(lines: list[str], head: int, end: int, value: str, newline: str) -> str:
-    child_indent: str | None = None
-    for j in range(head + 1, end):
-        stripped = lines[j].lstrip(" ")
-        if stripped.strip() and not stripped.startswith("#"):
-            child_indent = lines[j][: len(lines[j]) - len(stripped)]
-            break
-    if child_indent is not None:
-        for j in range(head + 1, end):
-            m = _TAU_LINE.match(lines[j])
-            if m is None or m.group("indent") != child_indent:
-                continue
-            old = m.group("value")
-            gap = m.group("gap")
-            if m.group("comment"):
-                # Keep the comment in its column when the new value fits.
-                gap = " " * max(1, len(old) + len(gap) - len(value))
-            lines[j] = (
-                f"{m.group('indent')}tau_c_s{m.group('sep')}{value}"
-                f"{gap if m.group('comment') else ''}{m.group('comment') or ''}"
-                f"{m.group('nl') or ''}"
-            )
-            return "".join(lines)
-    indent = child_indent if child_indent is not None else "  "
-    # After the block's last content line, so trailing comments and blank lines stay put.
-    last = head
-    for j in range(head + 1, end):
-        body = lines[j].strip()
-        if body and not body.startswith("#"):
-            last = j
-    if not lines[last].endswith(("\n", "\r")):
-        lines[last] += newline
-    m = _TOP_KEY.match(lines[head])
-    if m is not None and m.group("rest").split("#")[0].strip():
-        # `controller: null` / `{}`: the key gets a block, the comment stays.
-        comment = m.group("rest").partition("#")[2]
-        lines[head] = f"controller:{'  #' + comment if comment else ''}{newline}"
-    lines.insert(
-        last + 1, f"{indent}tau_c_s: {value}    # measured by seatctl calibrate-delay{newline}"
-    )
-    return "".join(lines)
-
-
-def _check_edit(before: dict[str, Any], edited: str, tau_s: float) -> None:
-    try:
-        after = yaml.safe_load(edited)
-    except yaml.YAMLError as exc:  # pragma: no cover - a bug in the edit, not user input
-        raise UsageError(
-            f"editing the config produced invalid YAML ({exc}); file not written"
-        ) from exc
-    expected = dict(before)
-    controller = dict(before.get("controller") or {})
-    controller["tau_c_s"] = float(format_tau(tau_s))
-    expected["controller"] = controller
-    if not isinstance(after, dict) or after != expected:
-        raise UsageError(
-            "could not set controller.tau_c_s without changing other keys; "
-            "file not written (set it by hand)"
-        )

@@ -17,10 +17,8 @@ from typing import Any
 import numpy as np
 
 from seatctl.config import Config, with_overrides
+from seatctl.config.controllers import COMPARED, MASS_SWEEP
 from seatctl.kernels.simulation import SimulationTrace, simulate
-
-#: Controllers compared, in the paper's order plus ours.
-CONTROLLERS: tuple[str, ...] = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
 
 #: The paper's three cases: excitation name, duration [s]. The evaluation window is the
 #: config's (a bump is evaluated from 0 s: seatctl.config.evaluation_skip_s).
@@ -167,23 +165,22 @@ def plan(config: Config, *, quick: bool = False) -> list[tuple[str, str, float, 
     constants = [i for i in CONSTANT_CURRENTS_A if i <= config.watchdog.i_max_a]
     cases = list(CASES) + ([] if quick else [c for c in EM_CLASSES if c != "em3"])
     for case in cases:
-        runs += [(case, name, mass, None) for name in CONTROLLERS]
+        runs += [(case, name, mass, None) for name in COMPARED]
         runs += [(case, "passive", mass, i) for i in constants]
     # Every law and the constant baseline where a bound is computed at another mass.
     for case, m in bound_cases(config, quick=quick):
         if m != mass:
-            runs += [(case, name, m, None) for name in CONTROLLERS]
+            runs += [(case, name, m, None) for name in COMPARED]
             runs += [(case, "passive", m, i) for i in constants]
     done = set(runs)
     for case in CASES:
         for m in MASSES_KG:
             if m != mass:
                 runs += [
-                    run
-                    for run in ((case, "passive", m, None), (case, "abcc", m, None),
-                                (case, "abc", m, None))
-                    if run not in done
-                ]  # fmt: skip
+                    (case, name, m, None)
+                    for name in MASS_SWEEP
+                    if (case, name, m, None) not in done
+                ]
     return runs
 
 

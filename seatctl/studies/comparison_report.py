@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
 from seatctl import __version__
+from seatctl.config.controllers import COMPARED, MASS_SWEEP
 from seatctl.studies.comparison import (
     CASES,
-    CONTROLLERS,
     EM_CLASSES,
     MASSES_KG,
     ComparisonResult,
@@ -66,14 +67,16 @@ def _yes(flag: bool) -> str:
 def claims(result: ComparisonResult) -> list[tuple[str, str, str, bool]]:
     """The paper's claims checked on this simulation: (claim, paper, here, holds)."""
     rows: list[tuple[str, str, str, bool]] = []
-    fw = {c: result.find("random", c).metrics["fw_rms"] for c in CONTROLLERS}
-    rd = {c: result.find("random", c).metrics["rms_rd"] for c in CONTROLLERS}
-    order = fw["abcc"] < fw["abc"] < fw["skyhook"] < fw["passive"]
+    fw = {c: result.find("random", c).metrics["fw_rms"] for c in COMPARED}
+    rd = {c: result.find("random", c).metrics["rms_rd"] for c in COMPARED}
+    # The paper's Table 3 ranks the laws by their bump peak-to-peak, best first.
+    paper_order = sorted(PAPER_TABLE3_BUMP, key=lambda c: PAPER_TABLE3_BUMP[c][0])
+    order = all(fw[a] < fw[b] for a, b in itertools.pairwise(paper_order))
     rows.append(
         (
             "EM3 FW-RMS ordering ABC-C < ABC < skyhook < passive",
             "yes (Fig. 16)",
-            " < ".join(f"{c} {fw[c]:.3f}" for c in ("abcc", "abc", "skyhook", "passive")),
+            " < ".join(f"{c} {fw[c]:.3f}" for c in paper_order),
             order,
         )
     )
@@ -124,13 +127,13 @@ def claims(result: ComparisonResult) -> list[tuple[str, str, str, bool]]:
             fw["abcc"] <= best.metrics["fw_rms"],
         )
     )
-    bump = {c: result.find("bump", c).metrics["acc_pp"] for c in CONTROLLERS}
+    bump = {c: result.find("bump", c).metrics["acc_pp"] for c in COMPARED}
     rows.append(
         (
             "Bump: ABC-C lowest peak-to-peak acceleration",
             "yes (Table 3)",
             f"{bump['abcc']:.3f} m/s² (passive {bump['passive']:.3f})",
-            bump["abcc"] == min(bump[c] for c in ("passive", "skyhook", "abc", "abcc")),
+            bump["abcc"] == min(bump[c] for c in PAPER_TABLE3_BUMP),
         )
     )
     harm_red = reduction_pct(
@@ -212,7 +215,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|---|---|---|---|---|---|")
     ref = result.find("bump", "passive").metrics
-    for c in CONTROLLERS:
+    for c in COMPARED:
         m = result.find("bump", c).metrics
         bump_paper = PAPER_TABLE3_BUMP.get(c)
         p_acc = _f(bump_paper[0], 2) if bump_paper else "–"
@@ -238,7 +241,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|---|---|---|")
     ref = result.find("harmonic", "passive").metrics
-    for c in CONTROLLERS:
+    for c in COMPARED:
         m = result.find("harmonic", c).metrics
         add(
             f"| {c} | {_f(m['acc_peak'])} | {_pct(reduction_pct(m['acc_peak'], ref['acc_peak']))}"
@@ -259,7 +262,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|---|---|---|---|---|---|---|")
     ref = result.find("random", "passive").metrics
-    for c in CONTROLLERS:
+    for c in COMPARED:
         m = result.find("random", c).metrics
         add(
             f"| {c} | {_f(m['fw_rms'])} | {_f(m['vdv'])} | {_f(m['rms_rd'] * 1e3, 2)} | "
@@ -284,7 +287,7 @@ def write_report(result: ComparisonResult, out_dir: Path, *, plots: bool = True)
     )
     add("|---|---|" + "---|" * len(MASSES_KG) + "---|---|")
     for case in CASES:
-        for c in ("passive", "abc", "abcc"):
+        for c in MASS_SWEEP:
             values = _mass_series(result, case, c, TABLE4_METRIC[case])
             mass_paper = PAPER_TABLE4.get((case, c))
             paper_text = " / ".join(f"{v:g}" for v in mass_paper) if mass_paper else "–"
@@ -366,18 +369,18 @@ def headroom_lines(result: ComparisonResult) -> list[str]:
         "constant current, negative worse than it. FW-RMS [m/s²], 60 s runs.",
         "",
         "| case | mass | best constant | its FW-RMS | bound | headroom | "
-        + " | ".join(CONTROLLERS)
+        + " | ".join(COMPARED)
         + " |",
-        "|---|---|---|---|---|---|" + "---|" * len(CONTROLLERS),
+        "|---|---|---|---|---|---|" + "---|" * len(COMPARED),
     ]
     below = 0
     for b in result.bounds:
         best = result.best_constant(b.case, "fw_rms", b.mass_kg)
         best_fw = best.metrics["fw_rms"]
         cells = []
-        laws = [result.find(b.case, c, b.mass_kg).metrics["fw_rms"] for c in CONTROLLERS]
+        laws = [result.find(b.case, c, b.mass_kg).metrics["fw_rms"] for c in COMPARED]
         below += b.metrics["fw_rms"] <= min(laws)
-        for c, law in zip(CONTROLLERS, laws, strict=True):
+        for c, law in zip(COMPARED, laws, strict=True):
             share = result.headroom_share(b.case, c, b.mass_kg)
             share_text = (
                 "–" if share is None or not math.isfinite(share) else f"{100 * share:+.0f} %"
@@ -407,7 +410,7 @@ def write_plots(result: ComparisonResult, out_dir: Path) -> list[Path]:
         acc = {}
         t = None
         fs = 1000.0
-        for c in CONTROLLERS:
+        for c in COMPARED:
             tr = result.find(case, c).trace
             if tr is None:
                 continue
@@ -440,7 +443,7 @@ def write_plots(result: ComparisonResult, out_dir: Path) -> list[Path]:
                 f"{case}: seat acceleration spectrum",
             )
         )
-    labels = list(CONTROLLERS)
+    labels = list(COMPARED)
     best = result.best_constant("random")
     labels_b = [*labels, f"best const ({best.current_a:g} A)"]
     metric_values = {

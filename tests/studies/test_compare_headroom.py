@@ -12,7 +12,7 @@ import pytest
 
 from seatctl.config import load_config
 from seatctl.studies.comparison import (
-    CONTROLLERS,
+    COMPARED,
     EM_CLASSES,
     HEAVY_MASS_KG,
     bound_cases,
@@ -41,7 +41,7 @@ def test_every_em_class_has_every_law_and_the_constants_at_both_masses() -> None
     }
     assert set(pairs) == expected and len(pairs) == 18
     for case, m in pairs:
-        for controller in CONTROLLERS:
+        for controller in COMPARED:
             assert (case, controller, m, None) in runs, (case, controller, m)
         assert (case, "passive", m, 0.0) in runs and (case, "passive", m, 2.0) in runs
     assert bound_cases(config, quick=True) == [("random", mass)]
@@ -65,7 +65,7 @@ def test_compare_reports_the_bound_below_every_law_and_each_share(tmp_path: Path
     assert bound["best_constant_fw_rms"] == pytest.approx(best, rel=1e-12)
     # The bound is a bound: at or below every law, and well below the best constant.
     laws = {r["controller"]: r for r in runs if r["current_a"] is None}
-    assert set(laws) == set(CONTROLLERS)
+    assert set(laws) == set(COMPARED)
     assert all(bound["fw_rms"] <= r["fw_rms"] for r in laws.values())
     assert bound["fw_rms"] < 0.97 * best
     for name, r in laws.items():

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from seatctl.config import CONTROLLERS, EXCITATIONS, load_config
+from seatctl.config import EXCITATIONS, load_config
+from seatctl.config.controllers import CONTROLLERS
 from seatctl.kernels.control.backstepping import _release_limit
 from seatctl.kernels.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
 from seatctl.kernels.control.params import (
