@@ -152,7 +152,7 @@ class EstimatorConfig:
     offset_window_s: float = fld(0.25, lo=0.0, hi=10.0, doc="seat at rest, offsets measured")
 
 
-CONTROLLERS = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
+CONTROLLERS = ("passive", "skyhook", "abc", "abcc", "abcc-paper", "mpc")
 
 
 @section
@@ -246,6 +246,27 @@ class ControllerConfig:
     )
     model_lag_s: float = fld(
         -1.0, lo=-1.0, hi=0.5, doc="coil time constant the laws assume; -1 = plant.current_lag_s"
+    )
+    mpc_block_s: float = fld(
+        0.010, lo=0.001, hi=0.1, doc="mpc: plan block, decision period and road sample time"
+    )
+    mpc_blocks: int = fld(6, lo=1, hi=10, doc="mpc: blocks per plan")
+    mpc_levels: int = fld(2, lo=2, hi=5, doc="mpc: currents per block, 0 to I_max evenly")
+    mpc_horizon_s: float = fld(
+        0.30, lo=0.01, hi=2.0, doc="mpc: how far the score looks past the plan reaching the coil"
+    )
+    mpc_ar_order: int = fld(24, lo=1, hi=64, doc="mpc: order of the road's AR model")
+    mpc_ar_window_s: float = fld(10.0, lo=0.5, hi=120.0, doc="mpc: AR least-squares window")
+    mpc_ar_refit_s: float = fld(0.5, lo=0.01, hi=60.0, doc="mpc: AR refit period")
+    mpc_gate_horizon_s: float = fld(
+        0.10, lo=0.0, lo_open=True, hi=2.0, doc="mpc: how far ahead the AR model scores itself"
+    )
+    mpc_gate_window_s: float = fld(4.0, lo=0.1, hi=600.0, doc="mpc: averaging time of that score")
+    mpc_gate_ratio: float = fld(
+        0.4,
+        lo=0.0,
+        hi=10.0,
+        doc="mpc: forecast error/signal mean-square ratio above which it falls back",
     )
     # Reference model (paper 3.1): dead bands and scales of the seat stroke, rates and
     # cut-offs; whether they suit the tick is checked on the whole config.

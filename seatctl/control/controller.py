@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from seatctl.config import Config
 from seatctl.control.backstepping import backstepping_step
-from seatctl.control.estimator import EST_ACC_SEAT, EST_Q, EST_QD
+from seatctl.control.estimator import EST_ACC_BASE, EST_ACC_SEAT, EST_Q, EST_QD
 from seatctl.control.mass_estimate import (
     mass_estimate_command,
     mass_estimate_output_cut,
@@ -20,10 +20,14 @@ from seatctl.control.mass_estimate import (
     mass_estimate_step,
     mass_estimate_value,
 )
+from seatctl.control.mpc import mpc_output_cut, mpc_reset, mpc_step
 from seatctl.control.params import (
+    COEF_GATE,
     COEF_GATE_AT,
     COEF_MASS,
     COEF_MASS_AT,
+    COEF_MPC,
+    COEF_MPC_AT,
     COMP_NONE,
     COMP_PAPER,
     COMP_PREDICTIVE,
@@ -31,6 +35,7 @@ from seatctl.control.params import (
     KIND_ABC,
     KIND_ABCC,
     KIND_ABCC_PAPER,
+    KIND_MPC,
     KIND_SKYHOOK,
     REC_MASS,
     RECORD_SIZE,
@@ -39,7 +44,8 @@ from seatctl.control.params import (
     controller_params,
     controller_state_size,
 )
-from seatctl.control.passive_gate import passive_gate_reset
+from seatctl.control.passive_gate import C_HIGH_PASS as GATE_WK
+from seatctl.control.passive_gate import passive_gate_reset, passive_gate_step
 from seatctl.control.skyhook import skyhook_step
 from seatctl.jit import kernel
 
@@ -52,6 +58,7 @@ def controller_reset(p: ControllerParams, state: NDArray[np.float64]) -> None:
     state[THETA_HAT] = p.theta_init
     mass_estimate_reset(p.coef, COEF_MASS, state, int(p.coef[COEF_MASS_AT]))
     passive_gate_reset(state, int(p.coef[COEF_GATE_AT]))
+    mpc_reset(p.coef, COEF_MPC, state, int(p.coef[COEF_MPC_AT]))
 
 
 @kernel
@@ -60,7 +67,10 @@ def controller_output_cut(p: ControllerParams, state: NDArray[np.float64]) -> No
     commanded (abcc) must not resume from a current the amplifier no longer carries."""
     if p.kind == KIND_ABCC:
         state[HELD_CURRENT] = 0.0
+    if p.kind == KIND_ABCC or p.kind == KIND_MPC:
         mass_estimate_output_cut(p.coef, COEF_MASS, state, int(p.coef[COEF_MASS_AT]))
+    if p.kind == KIND_MPC:
+        mpc_output_cut(p.coef, COEF_MPC, state, int(p.coef[COEF_MPC_AT]))
 
 
 @kernel
@@ -97,9 +107,46 @@ def controller_step(
     if p.kind == KIND_ABCC_PAPER:
         return backstepping_step(p, COMP_PAPER, state, est, rec, 0.0)
     rec[:] = 0.0
+    if p.kind == KIND_MPC:
+        return _mpc_tick(p, state, est, rec)
     if p.kind == KIND_SKYHOOK:
         return skyhook_step(p, est)
     return p.passive_current_a
+
+
+@kernel
+def _mpc_tick(
+    p: ControllerParams,
+    state: NDArray[np.float64],
+    est: NDArray[np.float64],
+    rec: NDArray[np.float64],
+) -> float:
+    # The predictive law with the seated mass identified and, as its fallback, the
+    # passive gate's choice between the free and the held seat.
+    at = int(p.coef[COEF_MASS_AT])
+    mass_kg = mass_estimate_step(
+        p.coef, COEF_MASS, p.model, state, at, est[EST_ACC_SEAT], est[EST_Q], est[EST_QD]
+    )
+    gate = passive_gate_step(
+        p.coef, COEF_GATE, p.model, state, int(p.coef[COEF_GATE_AT]), est[EST_ACC_BASE], mass_kg
+    )
+    current = mpc_step(
+        p.coef,
+        COEF_MPC,
+        COEF_GATE + GATE_WK,
+        p.model,
+        state,
+        int(p.coef[COEF_MPC_AT]),
+        est[EST_ACC_SEAT],
+        est[EST_ACC_BASE],
+        est[EST_Q],
+        est[EST_QD],
+        mass_kg,
+        gate * p.i_max_a,
+    )
+    mass_estimate_command(p.coef, COEF_MASS, state, at, current)
+    rec[REC_MASS] = mass_kg
+    return current
 
 
 class Controller:
@@ -127,7 +174,7 @@ class Controller:
     def mass_estimate_kg(self) -> float | None:
         """The law's present estimate of the seated mass [kg]; None for a law without one.
 
-        ``abcc`` identifies the mass (:mod:`seatctl.control.mass_estimate`); for ``abc``
+        ``abcc`` and ``mpc`` identify the mass (:mod:`seatctl.control.mass_estimate`); for ``abc``
         and ``abcc-paper`` it is 1/theta^ of the paper's adaptation law, which on this
         plant runs to its bound instead of identifying the mass.
         """
@@ -144,7 +191,7 @@ def law_mass_estimate_kg(p: ControllerParams, state: NDArray[np.float64]) -> flo
     state
         The law's state vector.
     """
-    if p.kind == KIND_ABCC:
+    if p.kind == KIND_ABCC or p.kind == KIND_MPC:
         return float(mass_estimate_value(state, int(p.coef[COEF_MASS_AT])))
     if p.kind in (KIND_ABC, KIND_ABCC_PAPER):
         return float(1.0 / state[THETA_HAT])

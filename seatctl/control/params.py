@@ -11,6 +11,8 @@ from numpy.typing import NDArray
 from seatctl.config import Config
 from seatctl.control.mass_estimate import COEF_SIZE as MASS_COEF_SIZE
 from seatctl.control.mass_estimate import mass_estimate_coefficients, mass_estimate_state_size
+from seatctl.control.mpc import COEF_SIZE as MPC_COEF_SIZE
+from seatctl.control.mpc import mpc_coefficients, mpc_state_size
 from seatctl.control.passive_gate import COEF_SIZE as GATE_COEF_SIZE
 from seatctl.control.passive_gate import STATE_SIZE as GATE_STATE_SIZE
 from seatctl.control.passive_gate import passive_gate_coefficients
@@ -19,13 +21,14 @@ from seatctl.control.reference import ReferenceParams, reference_params
 from seatctl.model.plant import PlantParams, plant_params
 
 #: Controller kinds, by config name.
-KIND_PASSIVE, KIND_SKYHOOK, KIND_ABC, KIND_ABCC, KIND_ABCC_PAPER = range(5)
+KIND_PASSIVE, KIND_SKYHOOK, KIND_ABC, KIND_ABCC, KIND_ABCC_PAPER, KIND_MPC = range(6)
 KINDS: dict[str, int] = {
     "passive": KIND_PASSIVE,
     "skyhook": KIND_SKYHOOK,
     "abc": KIND_ABC,
     "abcc": KIND_ABCC,
     "abcc-paper": KIND_ABCC_PAPER,
+    "mpc": KIND_MPC,
 }
 
 #: Compensator variants of the backstepping law.
@@ -45,14 +48,17 @@ RING_POS = HELD_CURRENT + 1
 RING_START = RING_POS + 1
 
 # The coefficient vector ``ControllerParams.coef``: the mass identification's block, the
-# passive gate's block, abcc's use of them, and where their state blocks start.
+# passive gate's block, abcc's use of them, where their state blocks start, and the
+# predictive law's block (its state block follows the gate's).
 COEF_MASS = 0
 COEF_GATE = COEF_MASS + MASS_COEF_SIZE
 COEF_THETA_IDENTIFIED = COEF_GATE + GATE_COEF_SIZE
 COEF_BACKOFF_MASS_REF = COEF_THETA_IDENTIFIED + 1
 COEF_MASS_AT = COEF_BACKOFF_MASS_REF + 1
 COEF_GATE_AT = COEF_MASS_AT + 1
-COEF_SIZE = COEF_GATE_AT + 1
+COEF_MPC_AT = COEF_GATE_AT + 1
+COEF_MPC = COEF_MPC_AT + 1
+COEF_SIZE = COEF_MPC + MPC_COEF_SIZE
 
 #: What every controller writes to its record vector each tick.
 #: ``mass_estimate`` is the law's estimate of the seated mass [kg] (0 for a law without).
@@ -128,11 +134,30 @@ def controller_params(config: Config) -> ControllerParams:
         ratio_start=c.passive_gate_start,
         ratio_end=c.passive_gate_end,
     )
+    delay_s = config.plant.delay_s if c.model_delay_s < 0.0 else c.model_delay_s
+    lag_s = config.plant.current_lag_s if c.model_lag_s < 0.0 else c.model_lag_s
+    coef[COEF_MPC:] = mpc_coefficients(
+        period_s=period_s,
+        i_max_a=config.watchdog.i_max_a,
+        block_s=c.mpc_block_s,
+        blocks=c.mpc_blocks,
+        levels=c.mpc_levels,
+        horizon_s=c.mpc_horizon_s,
+        delay_s=delay_s,
+        lag_s=lag_s,
+        ar_order=c.mpc_ar_order,
+        ar_window_s=c.mpc_ar_window_s,
+        ar_refit_s=c.mpc_ar_refit_s,
+        gate_horizon_s=c.mpc_gate_horizon_s,
+        gate_window_s=c.mpc_gate_window_s,
+        gate_ratio=c.mpc_gate_ratio,
+    )
     coef[COEF_THETA_IDENTIFIED] = 1.0 if c.abcc_theta == "identified" else 0.0
     coef[COEF_BACKOFF_MASS_REF] = c.backoff_mass_ref_kg
     mass_at = RING_START + max(tau_c_ticks, 1)
     coef[COEF_MASS_AT] = mass_at
     coef[COEF_GATE_AT] = mass_at + mass_estimate_state_size(coef, COEF_MASS)
+    coef[COEF_MPC_AT] = coef[COEF_GATE_AT] + GATE_STATE_SIZE
     return ControllerParams(
         kind=KINDS[c.name],
         passive_current_a=min(c.passive_current_a, config.watchdog.i_max_a),
@@ -160,4 +185,4 @@ def controller_params(config: Config) -> ControllerParams:
 
 def controller_state_size(p: ControllerParams) -> int:
     """Length of the state vector for these parameters."""
-    return int(p.coef[COEF_GATE_AT]) + GATE_STATE_SIZE
+    return int(p.coef[COEF_MPC_AT]) + mpc_state_size(p.coef, COEF_MPC)

@@ -1,0 +1,405 @@
+"""The predictive semi-active law (``mpc``): a receding-horizon search over current plans.
+
+Every block of ``block_ticks`` ticks (10 ms) the law decides the current of a block that
+starts one block later, so that the decision can be spread over the ticks of the block
+in between:
+
+1. The block's mean base acceleration goes into an online AR model of the road
+   (:mod:`seatctl.control.base_predictor`), which forecasts it over the horizon.
+2. The law's model of the seat, with the identified seated mass, is integrated from the
+   estimated state through what is already on its way to the coil: the commands in the
+   transport delay and the block now being played. That is where the plan starts to act.
+3. From there :mod:`seatctl.control.plan_search` walks the plans of ``blocks`` blocks over
+   ``levels`` currents from 0 to I_max (tail held at the last block's level up to the
+   horizon), a slice per tick, and keeps the one with the least Wk-weighted seat
+   acceleration; at the next block boundary its first block is played.
+
+The actuator the law assumes (transport delay in whole ticks and the coil lag) is its
+own model of the pipeline, the same the mass identification uses. Its coil-current model
+is driven by its own commands, so a watchdog cut has to be told (:func:`mpc_output_cut`).
+
+A gate falls back to the best constant behaviour when the road is not predictable: the
+AR model scores its own forecasts ``gate_steps`` ahead, and while the error's mean
+square exceeds ``gate_off`` times the signal's the law plays the passive gate's choice
+(the free seat or the held one, :mod:`seatctl.control.passive_gate`) instead of its plan;
+it returns to the plan below ``gate_on`` (a hysteresis, so that a ratio near the
+threshold does not toggle the law every block).
+
+The kernels work on a block of the controller's state starting at ``at`` and on the
+coefficients ``c[k:]`` laid out by :func:`mpc_coefficients`; they allocate nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from seatctl.control.base_predictor import COEF_SIZE as AR_COEF_SIZE
+from seatctl.control.base_predictor import (
+    FITTED,
+    base_predictor_add,
+    base_predictor_coefficients,
+    base_predictor_forecast,
+    base_predictor_latest,
+    base_predictor_ratio,
+    base_predictor_state_size,
+)
+from seatctl.control.mass_estimate import biquad_step
+from seatctl.control.plan_search import (
+    LEVEL_SIZE,
+    MODE_DONE,
+    MODE_WARM,
+    S_COST,
+    S_IA,
+    S_Q,
+    S_QD,
+    S_WK,
+    rollout,
+    search_slice,
+    search_steps_worst,
+)
+from seatctl.jit import kernel
+from seatctl.model.plant import PlantParams
+
+# Layout of the law's coefficients, relative to their start; the O_* are offsets of the
+# arrays in its state block, K_AR the predictor's own coefficient block.
+K_BLOCK_TICKS = 0
+K_BLOCKS = 1
+K_LEVELS = 2
+K_TAIL_TICKS = 3
+K_DELAY_TICKS = 4
+K_LAG_STEP = 5
+K_PERIOD = 6
+K_BUDGET = 7
+K_GATE_OFF = 8
+K_GATE_ON = 9
+K_PREFIX_TICKS = 10
+K_FORECAST_STEPS = 11
+K_I_MAX = 12
+O_RING = 13
+O_PLAN = 14
+O_BEST = 15
+O_DIGITS = 16
+O_CTL = 17
+O_LEVELS = 18
+O_ZDD = 19
+O_FORECAST = 20
+O_AR = 21
+K_STATE_SIZE = 22
+K_AR = 23
+COEF_SIZE = K_AR + AR_COEF_SIZE
+
+# Scalars at the start of the state block.
+PHASE = 0
+I_MODEL = 1
+CMD_POS = 2
+ACC_SUM = 3
+ACTIVE = 4
+BLOCK_CURRENT = 5
+WK_NOW = 6  # three biquads, two states each
+STARTED = 12
+SCALARS = 13
+
+
+def mpc_coefficients(
+    *,
+    period_s: float,
+    i_max_a: float,
+    block_s: float,
+    blocks: int,
+    levels: int,
+    horizon_s: float,
+    delay_s: float,
+    lag_s: float,
+    ar_order: int,
+    ar_window_s: float,
+    ar_refit_s: float,
+    gate_horizon_s: float,
+    gate_window_s: float,
+    gate_ratio: float,
+) -> NDArray[np.float64]:
+    """Discretise the law for the control period.
+
+    Parameters
+    ----------
+    period_s
+        Control period [s].
+    i_max_a
+        Highest current a plan may use [A] (the watchdog's limit).
+    block_s
+        Length of a plan block, the decision period and the AR sample time [s].
+    blocks, levels
+        Blocks per plan; currents per block, evenly spaced from 0 to ``i_max_a``.
+    horizon_s
+        How far the score looks past the moment the plan reaches the coil [s].
+    delay_s, lag_s
+        Transport delay (rounded to whole ticks) and coil time constant the law assumes [s].
+    ar_order, ar_window_s, ar_refit_s
+        Order of the road's AR model, its least-squares window and refit period [s].
+    gate_horizon_s, gate_window_s
+        How far ahead the predictor scores itself, and the averaging time of that score [s].
+    gate_ratio
+        Error/signal mean-square ratio above which the law falls back to a constant.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``COEF_SIZE`` values, layout ``K_*`` / ``O_*``.
+    """
+    block = max(int(round(block_s / period_s)), 1)
+    delay = int(round(delay_s / period_s))
+    tail = max(int(round(horizon_s / period_s)) - blocks * block, 1)
+    prefix = delay + block
+    total = prefix + blocks * block + tail
+    forecast = -(-total // block) + 2
+    c = np.zeros(COEF_SIZE)
+    c[K_BLOCK_TICKS] = block
+    c[K_BLOCKS] = blocks
+    c[K_LEVELS] = levels
+    c[K_TAIL_TICKS] = tail
+    c[K_DELAY_TICKS] = delay
+    c[K_LAG_STEP] = 1.0 - math.exp(-period_s / lag_s) if lag_s > 0.0 else 1.0
+    c[K_PERIOD] = period_s
+    # The whole walk without pruning fits in one block's ticks; the boundary tick also
+    # forecasts and integrates the prefix.
+    c[K_BUDGET] = -(-search_steps_worst(blocks, levels, block, tail) // block)
+    c[K_GATE_OFF] = gate_ratio
+    c[K_GATE_ON] = 0.9 * gate_ratio
+    c[K_PREFIX_TICKS] = prefix
+    c[K_FORECAST_STEPS] = forecast
+    c[K_I_MAX] = i_max_a
+    block_samples = block * period_s
+    ar = base_predictor_coefficients(
+        order=ar_order,
+        window=int(round(ar_window_s / block_samples)),
+        refit=int(round(ar_refit_s / block_samples)),
+        min_samples=max(4 * ar_order, int(round(1.0 / block_samples))),
+        ridge=1e-6,
+        gate_steps=max(int(round(gate_horizon_s / block_samples)), 1),
+        gate_alpha=min(1.0, block_samples / gate_window_s),
+    )
+    c[K_AR:] = ar
+    o = SCALARS
+    c[O_RING] = o
+    o += max(delay, 1)
+    c[O_PLAN] = o
+    o += blocks
+    c[O_BEST] = o
+    o += blocks
+    c[O_DIGITS] = o
+    o += blocks
+    c[O_CTL] = o
+    o += 3
+    c[O_LEVELS] = o
+    o += (blocks + 2) * LEVEL_SIZE  # the last one is the tail's scratch
+    c[O_ZDD] = o
+    o += total
+    c[O_FORECAST] = o
+    o += forecast + 1
+    c[O_AR] = o
+    o += base_predictor_state_size(ar)
+    c[K_STATE_SIZE] = o
+    return c
+
+
+def mpc_state_size(c: NDArray[np.float64], k: int = 0) -> int:
+    """Length of the law's state block for coefficients ``c[k:]``."""
+    return int(c[k + K_STATE_SIZE])
+
+
+@kernel
+def mpc_reset(c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int) -> None:
+    """Nothing known: no samples, no plan, the coil believed at 0 A, no search running."""
+    for j in range(int(c[k + K_STATE_SIZE])):
+        state[at + j] = 0.0
+    state[at + int(c[k + O_CTL])] = MODE_DONE
+
+
+@kernel
+def mpc_output_cut(c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int) -> None:
+    """The watchdog wrote 0 A instead of the last command: believe that instead."""
+    delay = int(c[k + K_DELAY_TICKS])
+    if delay > 0:
+        pos = int(state[at + CMD_POS])
+        last = pos - 1 if pos > 0 else delay - 1
+        state[at + int(c[k + O_RING]) + last] = 0.0
+
+
+@kernel
+def _start_decision(
+    c: NDArray[np.float64],
+    k: int,
+    kw: int,
+    model: PlantParams,
+    state: NDArray[np.float64],
+    at: int,
+    q: float,
+    qd: float,
+    inv_mass: float,
+) -> None:
+    # Forecast the road, integrate the prefix (what is already on its way to the coil)
+    # and set the walk up with the last plan shifted by one block as its first candidate.
+    ctl = at + int(c[k + O_CTL])
+    ar_at = at + int(c[k + O_AR])
+    block = int(c[k + K_BLOCK_TICKS])
+    blocks = int(c[k + K_BLOCKS])
+    forecast_at = at + int(c[k + O_FORECAST])
+    n_forecast = int(c[k + K_FORECAST_STEPS])
+    if not base_predictor_forecast(c, k + K_AR, state, ar_at, state, forecast_at + 1, n_forecast):
+        state[ctl] = MODE_DONE
+        return
+    state[forecast_at] = base_predictor_latest(c, k + K_AR, state, ar_at)
+    # Linear interpolation between block centres: sample n (the newest) is centred
+    # (block + 1) / 2 ticks before now, forecast j at j * block + (block - 1) / 2.
+    zdd_at = at + int(c[k + O_ZDD])
+    prefix = int(c[k + K_PREFIX_TICKS])
+    total = prefix + blocks * block + int(c[k + K_TAIL_TICKS])
+    for t in range(total):
+        u = (t - 0.5 * (block - 1)) / block
+        j = int(math.floor(u))
+        f = u - j
+        a = state[forecast_at + 1 + j]
+        b = state[forecast_at + 2 + j]
+        state[zdd_at + t] = a + f * (b - a)
+    lv = at + int(c[k + O_LEVELS])
+    state[lv + S_Q] = q
+    state[lv + S_QD] = qd
+    state[lv + S_IA] = state[at + I_MODEL]
+    for j in range(6):
+        state[lv + S_WK + j] = state[at + WK_NOW + j]
+    state[lv + S_COST] = 0.0
+    lag_step = c[k + K_LAG_STEP]
+    h = c[k + K_PERIOD]
+    delay = int(c[k + K_DELAY_TICKS])
+    ring = at + int(c[k + O_RING])
+    pos = int(state[at + CMD_POS])
+    for t in range(delay):
+        slot = pos + t
+        if slot >= delay:
+            slot -= delay
+        u = state[ring + slot]
+        rollout(model, inv_mass, c, kw, state, lv, u, state, zdd_at + t, 1, lag_step, h)
+    u = state[at + BLOCK_CURRENT]
+    rollout(model, inv_mass, c, kw, state, lv, u, state, zdd_at + delay, block, lag_step, h)
+    state[lv + S_COST] = 0.0  # the prefix scores the same for every plan
+    plan = at + int(c[k + O_PLAN])
+    digits = at + int(c[k + O_DIGITS])
+    for i in range(blocks):
+        state[digits + i] = state[plan + min(i + 1, blocks - 1)]
+    state[ctl] = MODE_WARM
+    state[ctl + 1] = 0.0
+    state[ctl + 2] = math.inf
+
+
+@kernel
+def mpc_step(
+    c: NDArray[np.float64],
+    k: int,
+    kw: int,
+    model: PlantParams,
+    state: NDArray[np.float64],
+    at: int,
+    acc_seat: float,
+    acc_base: float,
+    q: float,
+    qd: float,
+    mass_kg: float,
+    fallback_a: float,
+) -> float:
+    """Commanded current [A] for this tick.
+
+    Parameters
+    ----------
+    c, k
+        Coefficient vector and the start of the law's block in it.
+    kw
+        Start of the three Wk biquads in ``c`` (the passive gate's).
+    model
+        The law's plant model (force ratios, spring, damper).
+    state, at
+        Controller state and the start of the law's block, updated in place.
+    acc_seat, acc_base
+        Measured seat and base accelerations, offsets removed [m/s^2].
+    q, qd
+        Estimated relative displacement [m] and velocity [m/s].
+    mass_kg
+        Identified seated mass [kg].
+    fallback_a
+        The constant behaviour to play while the road is not predictable [A].
+    """
+    block = int(c[k + K_BLOCK_TICKS])
+    blocks = int(c[k + K_BLOCKS])
+    ar_at = at + int(c[k + O_AR])
+    if not math.isfinite(fallback_a):
+        fallback_a = 0.0
+    inv_mass = 1.0 / mass_kg if mass_kg > 0.0 and math.isfinite(mass_kg) else 0.0
+    if not (math.isfinite(acc_seat) and math.isfinite(q) and math.isfinite(qd)):
+        acc_seat = q = qd = 0.0
+    if not math.isfinite(acc_base):
+        acc_base = 0.0
+    w = at + WK_NOW
+    y = biquad_step(acc_seat, c, kw, state, w)
+    y = biquad_step(y, c, kw + 5, state, w + 2)
+    biquad_step(y, c, kw + 10, state, w + 4)
+    phase = int(state[at + PHASE])
+    plan = at + int(c[k + O_PLAN])
+    level_step = c[k + K_I_MAX] / max(c[k + K_LEVELS] - 1.0, 1.0)
+    if phase == 0:
+        if state[at + STARTED] != 0.0:  # a whole block has been summed
+            base_predictor_add(c, k + K_AR, state, ar_at, state[at + ACC_SUM] / block)
+        state[at + STARTED] = 1.0
+        state[at + ACC_SUM] = 0.0
+        best = at + int(c[k + O_BEST])
+        for i in range(blocks):
+            state[plan + i] = state[best + i]
+        ratio = base_predictor_ratio(c, k + K_AR, state, ar_at)
+        fitted = state[ar_at + FITTED] != 0.0
+        if not fitted or ratio > c[k + K_GATE_OFF]:
+            state[at + ACTIVE] = 0.0
+        elif ratio < c[k + K_GATE_ON]:
+            state[at + ACTIVE] = 1.0
+        if state[at + ACTIVE] != 0.0:
+            state[at + BLOCK_CURRENT] = level_step * state[plan]
+        else:
+            state[at + BLOCK_CURRENT] = fallback_a
+        _start_decision(c, k, kw, model, state, at, q, qd, inv_mass)
+    state[at + ACC_SUM] += acc_base
+    command = state[at + BLOCK_CURRENT] if state[at + ACTIVE] != 0.0 else fallback_a
+    ctl = at + int(c[k + O_CTL])
+    if state[ctl] != MODE_DONE:
+        search_slice(
+            model,
+            inv_mass,
+            c,
+            kw,
+            state,
+            at + int(c[k + O_LEVELS]),
+            at + int(c[k + O_DIGITS]),
+            at + int(c[k + O_BEST]),
+            ctl,
+            blocks,
+            int(c[k + K_LEVELS]),
+            level_step,
+            block,
+            int(c[k + K_TAIL_TICKS]),
+            state,
+            at + int(c[k + O_ZDD]) + int(c[k + K_PREFIX_TICKS]),
+            c[k + K_LAG_STEP],
+            c[k + K_PERIOD],
+            int(c[k + K_BUDGET]),
+        )
+    # The coil model: this tick it is driven by the command issued a delay ago.
+    delay = int(c[k + K_DELAY_TICKS])
+    if delay > 0:
+        ring = at + int(c[k + O_RING])
+        pos = int(state[at + CMD_POS])
+        driving = state[ring + pos]
+        state[ring + pos] = command
+        state[at + CMD_POS] = pos + 1 if pos + 1 < delay else 0
+    else:
+        driving = command
+    state[at + I_MODEL] += c[k + K_LAG_STEP] * (driving - state[at + I_MODEL])
+    state[at + PHASE] = phase + 1 if phase + 1 < block else 0
+    return command
