@@ -250,10 +250,16 @@ class ControllerConfig:
     mpc_block_s: float = fld(
         0.010, lo=0.001, hi=0.1, doc="mpc: plan block, decision period and road sample time"
     )
-    mpc_blocks: int = fld(6, lo=1, hi=10, doc="mpc: blocks per plan")
-    mpc_levels: int = fld(2, lo=2, hi=5, doc="mpc: currents per block, 0 to I_max evenly")
+    mpc_blocks: int = fld(3, lo=1, hi=10, doc="mpc: blocks per plan")
+    mpc_levels: int = fld(5, lo=2, hi=5, doc="mpc: currents per block, 0 to I_max evenly")
     mpc_horizon_s: float = fld(
-        0.30, lo=0.01, hi=2.0, doc="mpc: how far the score looks past the plan reaching the coil"
+        0.50, lo=0.01, hi=2.0, doc="mpc: how far the score looks past the plan reaching the coil"
+    )
+    mpc_steps_per_tick: int = fld(
+        0,
+        lo=0,
+        hi=1000000,
+        doc="mpc: model steps its search may take per tick; 0 = enough for the whole walk",
     )
     mpc_ar_order: int = fld(24, lo=1, hi=64, doc="mpc: order of the road's AR model")
     mpc_ar_window_s: float = fld(10.0, lo=0.5, hi=120.0, doc="mpc: AR least-squares window")

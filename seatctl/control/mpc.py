@@ -111,6 +111,7 @@ def mpc_coefficients(
     blocks: int,
     levels: int,
     horizon_s: float,
+    steps_per_tick: int,
     delay_s: float,
     lag_s: float,
     ar_order: int,
@@ -134,6 +135,10 @@ def mpc_coefficients(
         Blocks per plan; currents per block, evenly spaced from 0 to ``i_max_a``.
     horizon_s
         How far the score looks past the moment the plan reaches the coil [s].
+    steps_per_tick
+        Model steps the search may take per tick; 0: enough for the whole walk without
+        pruning. Below that, a walk cut short plays the best plan found so far (the
+        previous plan, shifted, is always evaluated first).
     delay_s, lag_s
         Transport delay (rounded to whole ticks) and coil time constant the law assumes [s].
     ar_order, ar_window_s, ar_refit_s
@@ -164,7 +169,8 @@ def mpc_coefficients(
     c[K_PERIOD] = period_s
     # The whole walk without pruning fits in one block's ticks; the boundary tick also
     # forecasts and integrates the prefix.
-    c[K_BUDGET] = -(-search_steps_worst(blocks, levels, block, tail) // block)
+    worst = -(-search_steps_worst(blocks, levels, block, tail) // block)
+    c[K_BUDGET] = worst if steps_per_tick <= 0 else min(steps_per_tick, worst)
     c[K_GATE_OFF] = gate_ratio
     c[K_GATE_ON] = 0.9 * gate_ratio
     c[K_PREFIX_TICKS] = prefix
