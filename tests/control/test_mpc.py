@@ -1,0 +1,267 @@
+"""The predictive law ``mpc`` (issue 15, item 2): its road forecast, its plan search, its
+bounds, and that the daemon runs the same law as the simulator.
+
+The forecast is checked against processes whose future is known in closed form (a sum of
+sines, an AR(2) with known innovations), the search against brute force over every plan
+with the same model integration, and the law's score against the constant currents run by
+the ordinary simulator.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import subprocess
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from seatctl_children import child_env, seatctl_command
+
+from seatctl.config import load_config
+from seatctl.control import base_predictor as bp
+from seatctl.control import plan_search as ps
+from seatctl.control.controller import controller_reset, controller_step
+from seatctl.control.estimator import EST_ACC_BASE, EST_ACC_SEAT, EST_Q, EST_QD, ESTIMATE_SIZE
+from seatctl.control.params import RECORD_SIZE, controller_params, controller_state_size
+from seatctl.control.passive_gate import passive_gate_coefficients
+from seatctl.model.plant import plant_params
+from seatctl.simulation import simulate
+
+
+def _predictor(order: int, gate_steps: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    c = bp.base_predictor_coefficients(
+        order=order,
+        window=1000,
+        refit=50,
+        min_samples=100,
+        ridge=1e-9,
+        gate_steps=gate_steps,
+        gate_alpha=0.01,
+    )
+    state = np.zeros(bp.base_predictor_state_size(c))
+    bp.base_predictor_reset(c, 0, state, 0)
+    return c, state
+
+
+def test_ar_forecast_carries_a_sum_of_sines_forward() -> None:
+    c, state = _predictor(24)
+    t = np.arange(2600) * 0.01
+    y = np.sin(2 * np.pi * 2.1 * t) + 0.5 * np.sin(2 * np.pi * 2.9 * t + 1.0)
+    out = np.zeros(35)
+    for n in range(2500):
+        bp.base_predictor_add(c, 0, state, 0, float(y[n]))
+        bp.base_predictor_forecast(c, 0, state, 0, out, 0, out.size)  # scores itself
+    assert bp.base_predictor_forecast(c, 0, state, 0, out, 0, out.size)
+    truth = y[2500 : 2500 + out.size]
+    # 350 ms ahead: a narrow-band signal's forecast stays within 1 % of its amplitude.
+    assert np.max(np.abs(out - truth)) < 0.01 * np.max(np.abs(truth))
+    assert bp.base_predictor_ratio(c, 0, state, 0) < 1e-3
+
+
+def test_ar_fit_recovers_a_known_ar2_and_its_innovation_variance() -> None:
+    rng = np.random.default_rng(5)
+    a1, a2, sigma = 1.6, -0.8, 0.1
+    y = np.zeros(3000)
+    e = rng.normal(0.0, sigma, y.size)
+    for n in range(2, y.size):
+        y[n] = a1 * y[n - 1] + a2 * y[n - 2] + e[n]
+    c, state = _predictor(2, gate_steps=1)
+    for n in range(y.size):
+        bp.base_predictor_add(c, 0, state, 0, float(y[n]))
+        bp.base_predictor_forecast(c, 0, state, 0, np.zeros(1), 0, 1)
+    coef = state[bp.AR_COEF : bp.AR_COEF + 2]
+    assert coef == pytest.approx([a1, a2], abs=0.05)
+    # One step ahead the error is the innovation: ratio = sigma^2 / var(y).
+    ratio = bp.base_predictor_ratio(c, 0, state, 0)
+    assert ratio == pytest.approx(sigma**2 / np.var(y[-1000:]), rel=0.3)
+
+
+def test_ar_window_forgets_what_left_it() -> None:
+    # After the road changes, the sliding normal equations equal those of the new
+    # samples alone (computed directly here).
+    c, state = _predictor(3)
+    rng = np.random.default_rng(1)
+    y = np.concatenate([5.0 * rng.normal(size=1500), rng.normal(size=1500)])
+    for v in y:
+        bp.base_predictor_add(c, 0, state, 0, float(v))
+    p, window = 3, 1000
+    last = y[-(window + p) :]
+    phi = np.stack([last[p - 1 - i : p - 1 - i + window] for i in range(p)], axis=1)
+    r_at = bp.AR_COEF + p
+    got = state[r_at : r_at + p * p].reshape(p, p)
+    np.testing.assert_allclose(got, phi.T @ phi, rtol=1e-9)
+
+
+def _search_case(blocks: int, levels: int) -> dict:
+    config = load_config(None)
+    model = plant_params(config.plant, 0.001)
+    wk = passive_gate_coefficients(
+        period_s=0.001, enabled=True, window_s=4.0, decide_s=1.0, ratio_start=0.95, ratio_end=0.88
+    )
+    block, tail = 10, 40
+    rng = np.random.default_rng(3)
+    t = np.arange(blocks * block + tail) * 0.001
+    zdd = 3.0 * np.sin(2 * np.pi * 2.3 * t + rng.uniform(0, 6)) + rng.normal(0, 0.3, t.size)
+    start = np.zeros(ps.LEVEL_SIZE)
+    start[ps.S_Q], start[ps.S_QD], start[ps.S_IA] = 0.004, -0.05, 0.7
+    return {
+        "model": model,
+        "inv_mass": 1.0 / 60.0,
+        "wk": wk,
+        "kw": 1,
+        "blocks": blocks,
+        "levels": levels,
+        "step": 2.0 / (levels - 1),
+        "block": block,
+        "tail": tail,
+        "zdd": zdd,
+        "start": start,
+        "lag": 1.0 - math.exp(-0.001 / 0.01),
+    }
+
+
+def _brute_force(case: dict) -> tuple[tuple[int, ...], float]:
+    best: tuple[tuple[int, ...], float] = ((), math.inf)
+    for plan in itertools.product(range(case["levels"]), repeat=case["blocks"]):
+        s = case["start"].copy()
+        for j, d in enumerate(plan):
+            ps.rollout(case["model"], case["inv_mass"], case["wk"], case["kw"], s, 0,
+                       case["step"] * d, case["zdd"], j * case["block"], case["block"],
+                       case["lag"], 0.001)  # fmt: skip
+        ps.rollout(case["model"], case["inv_mass"], case["wk"], case["kw"], s, 0,
+                   case["step"] * plan[-1], case["zdd"], case["blocks"] * case["block"],
+                   case["tail"], case["lag"], 0.001)  # fmt: skip
+        if s[ps.S_COST] < best[1]:
+            best = (plan, float(s[ps.S_COST]))
+    return best
+
+
+def _search(case: dict, warm: tuple[int, ...], budget: int) -> tuple[tuple[int, ...], float, int]:
+    n = case["blocks"]
+    levels_at, digits_at, best_at = 0, (n + 2) * ps.LEVEL_SIZE, (n + 2) * ps.LEVEL_SIZE + n
+    ctl_at = best_at + n
+    s = np.zeros(ctl_at + 3)
+    s[: ps.LEVEL_SIZE] = case["start"]
+    s[digits_at : digits_at + n] = warm
+    s[ctl_at : ctl_at + 3] = (ps.MODE_WARM, 0.0, math.inf)
+    calls = 0
+    while s[ctl_at] != ps.MODE_DONE:
+        ps.search_slice(case["model"], case["inv_mass"], case["wk"], case["kw"], s, levels_at,
+                        digits_at, best_at, ctl_at, n, case["levels"], case["step"],
+                        case["block"], case["tail"], case["zdd"], 0, case["lag"], 0.001,
+                        budget)  # fmt: skip
+        calls += 1
+    plan = tuple(int(v) for v in s[best_at : best_at + n])
+    return plan, float(s[ctl_at + 2]), calls
+
+
+@pytest.mark.parametrize(("blocks", "levels"), [(2, 3), (3, 2), (3, 4)])
+def test_search_finds_the_brute_force_optimum(blocks: int, levels: int) -> None:
+    case = _search_case(blocks, levels)
+    plan, cost = _brute_force(case)
+    got_plan, got_cost, _ = _search(case, warm=(0,) * blocks, budget=10**9)
+    assert got_plan == plan
+    assert got_cost == pytest.approx(cost, rel=1e-12)
+
+
+def test_search_spread_over_calls_gives_the_same_plan() -> None:
+    case = _search_case(3, 4)
+    whole = _search(case, warm=(1, 2, 3), budget=10**9)
+    sliced = _search(case, warm=(1, 2, 3), budget=25)
+    assert sliced[:2] == whole[:2]
+    assert sliced[2] > 10  # it really was spread over many calls
+
+
+def test_search_prunes_below_the_brute_force_work() -> None:
+    case = _search_case(3, 4)
+    best_plan, _ = _brute_force(case)
+    # Warm-started from the optimum, branch and bound skips most of the walk.
+    _, _, calls = _search(case, warm=best_plan, budget=case["block"])
+    worst = ps.search_steps_worst(3, 4, case["block"], case["tail"])
+    assert calls * case["block"] < 0.8 * worst
+
+
+@pytest.fixture(scope="module")
+def warmed_mpc() -> tuple[object, np.ndarray]:
+    """An mpc controller after 3 s of a 2 Hz road: AR fitted, search running."""
+    p = controller_params(load_config(None, ["controller.name=mpc"]))
+    state = np.zeros(controller_state_size(p))
+    controller_reset(p, state)
+    est = np.zeros(ESTIMATE_SIZE)
+    rec = np.zeros(RECORD_SIZE)
+    for k in range(3000):
+        t = k * 0.001
+        est[EST_ACC_BASE] = 2.0 * math.sin(2 * math.pi * 2.0 * t)
+        est[EST_ACC_SEAT] = 1.5 * math.sin(2 * math.pi * 2.0 * t - 0.5)
+        est[EST_Q] = 0.005 * math.sin(2 * math.pi * 2.0 * t + 1.0)
+        est[EST_QD] = 0.005 * 2 * math.pi * 2.0 * math.cos(2 * math.pi * 2.0 * t + 1.0)
+        controller_step(p, state, est, rec)
+    return p, state
+
+
+_value = st.one_of(
+    st.floats(min_value=-1e3, max_value=1e3),
+    st.just(math.nan),
+    st.just(math.inf),
+    st.just(-math.inf),
+    st.floats(min_value=-1e-3, max_value=1e-3),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(_value, min_size=4, max_size=4), min_size=12, max_size=25))
+def test_mpc_current_is_finite_and_within_limits(warmed_mpc, samples) -> None:
+    p, warm_state = warmed_mpc
+    state = warm_state.copy()
+    est = np.zeros(ESTIMATE_SIZE)
+    rec = np.zeros(RECORD_SIZE)
+    for acc_seat, acc_base, q, qd in samples:
+        est[EST_ACC_SEAT], est[EST_ACC_BASE], est[EST_Q], est[EST_QD] = acc_seat, acc_base, q, qd
+        current = controller_step(p, state, est, rec)
+        assert math.isfinite(current)
+        assert 0.0 <= current <= p.i_max_a
+
+
+def _summary(args: list[str]) -> dict:
+    done = subprocess.run(
+        [*seatctl_command(), *args, "--json"],
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=True,
+    )
+    return json.loads(done.stdout)
+
+
+def test_daemon_runs_the_simulators_mpc() -> None:
+    # The real-time daemon on the sim backend runs the same kernel as simulate: same
+    # seat, same road, same law, so its metrics land close (not equal: real ticks may
+    # be late, the sim backend then holds the plant).
+    common = ["--controller", "mpc", "--duration", "12", "--set", "excitation.seed=4"]
+    daemon = _summary(["run", "--backend", "sim", *common])
+    offline = _summary(["simulate", *common])
+    assert daemon["controller"] == "mpc"
+    assert daemon["mass_estimate_kg"] == pytest.approx(offline["mass_estimate_kg"], rel=0.05)
+    assert offline["mass_estimate_kg"] == pytest.approx(60.0, rel=0.05)
+    assert daemon["fw_rms"] == pytest.approx(offline["fw_rms"], rel=0.05)
+    assert sum(daemon["watchdog_trips"].values()) == 0
+
+
+@pytest.mark.slow
+def test_mpc_beats_the_best_constant_current_on_em3() -> None:
+    # Seed 3 was not used for tuning (seed 1 was). The claim is 2 %; 1 % here.
+    base = ["excitation.name=em3", "excitation.duration_s=60", "excitation.seed=3"]
+    law = simulate(load_config(None, [*base, "controller.name=mpc"])).metrics.fw_rms
+    constants = [
+        simulate(
+            load_config(
+                None, [*base, "controller.name=passive", f"controller.passive_current_a={i}"]
+            )
+        ).metrics.fw_rms
+        for i in (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
+    ]
+    assert law < 0.99 * min(constants)
