@@ -3,7 +3,9 @@
 - plant: the passive seat (0 A) on EM3, as a multiple of real time;
 - closed loop: ABC-C with estimator and watchdog on EM3, as a multiple of real time;
 - controller tick: one :func:`~seatctl.runtime.tick.control_tick` call from Python, the
-  way the daemon makes it (median and p99 of per-call times).
+  way the daemon makes it (median and p99 of per-call times);
+- the closed loop and the tick again for the predictive law (mpc), whose search is the
+  costly tick.
 """
 
 from __future__ import annotations

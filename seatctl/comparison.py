@@ -18,7 +18,7 @@ from seatctl.config import Config, with_overrides
 from seatctl.simulation import SimulationTrace, simulate
 
 #: Controllers compared, in the paper's order plus ours.
-CONTROLLERS: tuple[str, ...] = ("passive", "skyhook", "abc", "abcc", "abcc-paper")
+CONTROLLERS: tuple[str, ...] = ("passive", "skyhook", "abc", "abcc", "abcc-paper", "mpc")
 
 #: The paper's three cases: excitation name, duration [s]. The evaluation window is the
 #: config's (a bump is evaluated from 0 s: seatctl.config.evaluation_skip_s).

@@ -70,9 +70,17 @@ def run(args: argparse.Namespace) -> int:
         plant = plant_speed(config, repeats=args.repeats)
         loop = closed_loop_speed(config, repeats=args.repeats)
         tick = controller_tick_time(config)
+        # The predictive law beside the default one: its search is the costly tick.
+        loop_mpc = closed_loop_speed(config, repeats=args.repeats, controller="mpc")
+        tick_mpc = controller_tick_time(config, controller="mpc")
         payload["plant"] = {**asdict(plant), "realtime_factor": plant.realtime_factor}
         payload["closed_loop"] = {**asdict(loop), "realtime_factor": loop.realtime_factor}
         payload["controller_tick"] = asdict(tick)
+        payload["closed_loop_mpc"] = {
+            **asdict(loop_mpc),
+            "realtime_factor": loop_mpc.realtime_factor,
+        }
+        payload["controller_tick_mpc"] = asdict(tick_mpc)
     if args.json:
         print_json(payload)
         return 0
@@ -100,16 +108,18 @@ def run(args: argparse.Namespace) -> int:
         if lat.get("refused"):
             print("  refused: " + ", ".join(lat["refused"]))
         return 0
-    for key in ("plant", "closed_loop"):
+    for key in ("plant", "closed_loop", "closed_loop_mpc"):
         r = payload[key]
         print(
             f"{r['what']}: {r['simulated_s']:g} s simulated in {r['median_wall_s'] * 1e3:.1f} ms "
             f"(median of {r['repeats']}, min {r['min_wall_s'] * 1e3:.1f}, max "
             f"{r['max_wall_s'] * 1e3:.1f}): {r['realtime_factor']:.0f}x real time"
         )
-    t = payload["controller_tick"]
-    print(
-        f"controller tick ({t['controller']}, as the daemon calls it): median "
-        f"{t['median_s'] * 1e6:.1f} us, p99 {t['p99_s'] * 1e6:.1f} us over {t['calls']} calls"
-    )
+    for key in ("controller_tick", "controller_tick_mpc"):
+        t = payload[key]
+        print(
+            f"controller tick ({t['controller']}, as the daemon calls it): median "
+            f"{t['median_s'] * 1e6:.1f} us, p99 {t['p99_s'] * 1e6:.1f} us, max "
+            f"{t['max_s'] * 1e6:.1f} us over {t['calls']} calls"
+        )
     return 0

@@ -19,7 +19,7 @@ DURATION_S = 5.0
 
 
 @pytest.mark.parametrize("excitation", ["em3", "harmonic"])
-@pytest.mark.parametrize("controller", ["passive", "skyhook", "abc", "abcc"])
+@pytest.mark.parametrize("controller", ["passive", "skyhook", "abc", "abcc", "mpc"])
 def test_virtual_clock_run_gives_simulate_metrics(controller: str, excitation: str) -> None:
     config = load_config(
         None,
