@@ -238,17 +238,26 @@ def _summary(args: list[str]) -> dict:
 
 
 def test_daemon_runs_the_simulators_mpc() -> None:
-    # The real-time daemon on the sim backend runs the same kernel as simulate: same
-    # seat, same road, same law, so its metrics land close (not equal: real ticks may
-    # be late, the sim backend then holds the plant).
+    # The daemon on the virtual clock is the simulator tick for tick: same numbers.
     common = ["--controller", "mpc", "--duration", "12", "--set", "excitation.seed=4"]
-    daemon = _summary(["run", "--backend", "sim", *common])
+    daemon = _summary(["run", "--backend", "sim", "--set", "runtime.clock=virtual", *common])
     offline = _summary(["simulate", *common])
     assert daemon["controller"] == "mpc"
-    assert daemon["mass_estimate_kg"] == pytest.approx(offline["mass_estimate_kg"], rel=0.05)
     assert offline["mass_estimate_kg"] == pytest.approx(60.0, rel=0.05)
-    assert daemon["fw_rms"] == pytest.approx(offline["fw_rms"], rel=0.05)
-    assert sum(daemon["watchdog_trips"].values()) == 0
+    for key in ("fw_rms", "vdv", "rms_rd", "mass_estimate_kg"):
+        assert daemon[key] == pytest.approx(offline[key], rel=1e-9), key
+
+
+def test_real_time_daemon_runs_mpc_to_the_end_and_leaves_no_current() -> None:
+    # On the real clock the result depends on how busy the machine is (late ticks, a
+    # stall trip resets the law), so only what must hold on any machine is asserted.
+    run = _summary(["run", "--backend", "sim", "--controller", "mpc", "--duration", "3"])
+    assert run["controller"] == "mpc"
+    assert run["ticks"] == 3000
+    assert run["final_current_a"] == 0.0
+    assert run["amplifier_enabled_at_exit"] is False
+    assert 50.0 <= run["mass_estimate_kg"] <= 110.0
+    assert math.isfinite(run["fw_rms"])
 
 
 @pytest.mark.slow
