@@ -77,6 +77,12 @@ REGISTRY: tuple[ControllerInfo, ...] = (
         estimates_mass=True,
         delay_parameter=True,
     ),
+    ControllerInfo(
+        "mpc",
+        5,
+        "receding-horizon search over current plans with an online AR forecast of the road",
+        estimates_mass=True,
+    ),
 )
 
 #: ``controller.name`` values, in registry order.
