@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from seatctl.control import base_predictor as bp
-from seatctl.control import plan_search as ps
 from seatctl_children import child_env, seatctl_command
 
 from seatctl.config import load_config
+from seatctl.kernels.control import base_predictor as bp
+from seatctl.kernels.control import plan_search as ps
 from seatctl.kernels.control.controller import controller_reset, controller_step
 from seatctl.kernels.control.estimator import (
     EST_ACC_BASE,
