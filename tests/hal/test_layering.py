@@ -1,8 +1,8 @@
 """Contract for the import linter: hal imports nothing of ours, drivers import hal only.
 
 The one exception docs/design.md §2 allows is the sim driver's plant model
-(``seatctl.kernels.model``), whose kernels the simulated seat steps. Every ``import`` statement counts, at any depth of a
-module (a function-level import is an arrow too).
+(``seatctl.kernels.model``), whose kernels the simulated seat steps. Every ``import``
+statement counts, at any depth of a module (a function-level import is an arrow too).
 """
 
 from __future__ import annotations
