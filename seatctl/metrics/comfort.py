@@ -13,11 +13,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from seatctl.metrics.dtft import dtft
+
 #: ISO 2631-1:1997 clause 1 (scope): health and comfort are assessed over 0.5-80 Hz.
 ISO_BAND_HZ = (0.5, 80.0)
-
-#: Zero-padding limit of the dominant-peak search (4 Mi points, 32 MiB of spectrum).
-_MAX_FFT = 1 << 22
 
 
 def _samples(x: ArrayLike) -> NDArray[np.float64]:
@@ -192,19 +191,38 @@ def spectrum(acc: ArrayLike, fs_hz: float) -> tuple[NDArray[np.float64], NDArray
     return _amplitude_spectrum(x, fs_hz, x.size)
 
 
+def _log_parabola_vertex(
+    values: NDArray[np.float64],
+) -> tuple[float, float] | None:
+    """Offset (in grid steps, within +-1) and log-value of the vertex of the parabola
+    through the logs of three equally spaced positive values; None when they do not
+    curve down around the middle one."""
+    if not np.all(values > 0.0):
+        return None
+    lm, l0, lp = np.log(values)
+    denom = lm - 2.0 * l0 + lp
+    if not denom < 0.0:
+        return None
+    delta = min(1.0, max(-1.0, float(0.5 * (lm - lp) / denom)))
+    return delta, float(l0 - 0.25 * (lm - lp) * delta)
+
+
 def dominant_frequency_amplitude(
     acc: ArrayLike, fs_hz: float, band_hz: tuple[float, float] = ISO_BAND_HZ
 ) -> tuple[float, float]:
     """Frequency and amplitude of the largest spectral peak (paper Fig. 15e).
 
-    Hann-windowed amplitude spectrum of the mean-removed signal, zero-padded ×4 and
-    refined by a parabola through the log-amplitudes of the three bins around the peak:
-    for a pure sine anywhere between bins the amplitude comes out within 0.002 % and the
-    frequency within 1e-4 of an unpadded bin (measured; a test checks 0.1 %). Padding
-    stops at 4 Mi points (records over about 17 min at 1 kHz get less, the
-    amplitude error rising towards 0.4 % for no padding at all), to bound memory. The
-    search is limited to ``band_hz`` (default the ISO 2631-1 0.5-80 Hz range), so sensor
-    drift near DC does not count as the dominant frequency.
+    The peak of the Hann-windowed amplitude spectrum of the mean-removed signal, taken as
+    a continuous function of frequency: the largest bin inside ``band_hz`` (default the
+    ISO 2631-1 0.5-80 Hz range, so that sensor drift near DC does not count) of an FFT
+    zero-padded to the next power of two, refined by a parabola through the
+    log-amplitudes of that bin and its neighbours, then twice more by the same parabola
+    through three values of the windowed transform evaluated exactly
+    (:func:`seatctl.metrics.dtft.dtft`) an eighth and a sixty-fourth of an unpadded bin
+    fs/N apart. For a sine of 20 cycles or more anywhere between bins, the amplitude
+    comes out within 1e-6 and the frequency within 1e-5 of fs/N (tests check both against the
+    sine's own values and against a x64 zero-padded spectrum); other lines shift both by
+    the leakage of their window sidelobes.
 
     Parameters
     ----------
@@ -222,19 +240,44 @@ def dominant_frequency_amplitude(
         amplitude A gives A); (NaN, NaN) when the band holds no spectral line.
     """
     x = _samples(acc)
-    n_fft = max(
-        1 << math.ceil(math.log2(x.size)), min(1 << math.ceil(math.log2(4 * x.size)), _MAX_FFT)
-    )
-    freq, amp = _amplitude_spectrum(x, fs_hz, n_fft)
-    inside = np.flatnonzero((freq >= band_hz[0]) & (freq <= band_hz[1]))
-    if inside.size == 0 or not np.any(amp[inside] > 0.0):
+    # A power of two at least as long as the record: the grid is never coarser than
+    # fs/N, which is all the search for the peak's bin needs; the exact refinement below
+    # replaces the x4 padding (2^21 points at 310 s) this once used.
+    n_fft = 1 << (x.size - 1).bit_length()
+    window = np.hanning(x.size)
+    weighted = (x - np.mean(x)) * window
+    gain = float(np.sum(window))
+    spec = np.fft.rfft(weighted, n=n_fft)
+    step_hz = fs_hz / n_fft
+    lo = max(0, math.ceil(band_hz[0] / step_hz))
+    hi = min(spec.size - 1, math.floor(band_hz[1] / step_hz))
+    if hi < lo:
         return math.nan, math.nan
-    k = int(inside[np.argmax(amp[inside])])
-    if 0 < k < freq.size - 1 and np.all(amp[k - 1 : k + 2] > 0.0):
-        lm, l0, lp = np.log(amp[k - 1 : k + 2])
-        denom = lm - 2.0 * l0 + lp
-        if denom < 0.0:
-            delta = 0.5 * (lm - lp) / denom
-            df = freq[1] - freq[0]
-            return float(freq[k] + delta * df), float(np.exp(l0 - 0.25 * (lm - lp) * delta))
-    return float(freq[k]), float(amp[k])
+    # Dividing by the window's coherent gain makes a sine of amplitude A peak at A.
+    amp = 2.0 * np.abs(spec[max(0, lo - 1) : hi + 2]) / gain
+    first = max(0, lo - 1)
+    if first == 0:
+        amp[0] *= 0.5
+    inside = amp[lo - first : hi - first + 1]
+    if not np.any(inside > 0.0):
+        return math.nan, math.nan
+    k = lo + int(np.argmax(inside))
+    f_hz = k * step_hz
+    if 0 < k < spec.size - 1:
+        coarse = _log_parabola_vertex(amp[k - first - 1 : k - first + 2])
+        if coarse is not None:
+            f_hz += coarse[0] * step_hz
+    if x.size < 3:
+        return f_hz, float(amp[k - first])
+    # Two rounds, an eighth and then a sixty-fourth of fs/N apart: the first corrects the
+    # coarse grid's error (up to a few hundredths of a bin), the second the parabola's
+    # own, which on a broadband peak is not a window's main lobe.
+    for spacing in (8.0, 64.0):
+        half_hz = fs_hz / x.size / spacing
+        probes = f_hz + half_hz * np.array([-1.0, 0.0, 1.0])
+        fine = 2.0 * np.abs(dtft(weighted, probes, fs_hz)) / gain
+        vertex = _log_parabola_vertex(fine)
+        if vertex is None:
+            return f_hz, float(fine[1])
+        f_hz, a = f_hz + vertex[0] * half_hz, math.exp(vertex[1])
+    return f_hz, a
