@@ -72,7 +72,11 @@ def vdv(acc_w: ArrayLike, fs_hz: float) -> float:
         VDV = [∫ a_w⁴(t) dt]^¼ in m/s^1.75 (rectangle-rule integral over the window).
     """
     a = _samples(acc_w)
-    return float(np.sum(a**4) / fs_hz) ** 0.25
+    # a**4 goes through pow() per element (35-50 ms on a 310 s record), and np.dot hands
+    # the sum to the BLAS thread pool, which on a busy machine costs more than the sum:
+    # einsum squares the squares and sums them in one loop.
+    squares = a * a
+    return float(np.einsum("i,i->", squares, squares) / fs_hz) ** 0.25
 
 
 def running_rms(acc_w: ArrayLike, fs_hz: float, window_s: float = 1.0) -> NDArray[np.float64]:
