@@ -43,6 +43,8 @@ _KERNEL_SOURCES = (
     "watchdog.py",
     "tick.py",
     "simulation.py",
+    # The metrics' SOS recursion, which the clairvoyant bound's kernels compile and call.
+    "../metrics/sos.py",
 )
 
 

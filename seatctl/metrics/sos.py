@@ -22,7 +22,20 @@ from numpy.typing import ArrayLike, NDArray
 _Kernel = Callable[[NDArray[np.float64], NDArray[np.float64]], None]
 
 
-def _filter_in_place(sos: NDArray[np.float64], y: NDArray[np.float64]) -> None:
+def filter_in_place(sos: NDArray[np.float64], y: NDArray[np.float64]) -> None:
+    """Filter ``y`` from rest through second-order sections, overwriting it.
+
+    The one recursion of the package, as plain Python so that it can be compiled where it
+    is called: :func:`sosfilt` compiles it on first use, and the clairvoyant bound's
+    kernels (:mod:`seatctl.studies.plan_adjoint`) compile it with their own.
+
+    Parameters
+    ----------
+    sos
+        Sections, shape (n_sections, 6), rows ``[b0, b1, b2, 1, a1, a2]``.
+    y
+        Input samples, replaced by the output.
+    """
     # Same recursion and operation order as scipy.signal.sosfilt (direct form II
     # transposed), so the two agree to rounding.
     n = y.shape[0]
@@ -45,7 +58,7 @@ def _kernel() -> _Kernel:
     # reads metric names should not pay.
     import numba
 
-    kernel: _Kernel = numba.njit(cache=True, nogil=True)(_filter_in_place)
+    kernel: _Kernel = numba.njit(cache=True, nogil=True)(filter_in_place)
     return kernel
 
 

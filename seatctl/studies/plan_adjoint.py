@@ -6,8 +6,8 @@ current given per tick. Its forward pass (:func:`forward_pass`) integrates the p
 exactly as :func:`seatctl.kernels.model.plant.plant_step` does, operation for operation and with
 the plant's own force (:func:`seatctl.kernels.model.plant.suspension_force`), and keeps every RK4
 stage; the tests check its states bit for bit against the plant kernel. The Wk cascade is
-:func:`seatctl.metrics.weighting.wk_sos` run as the direct-form-II-transposed recursion of
-``scipy.signal.sosfilt``.
+:func:`seatctl.metrics.weighting.wk_sos` run through the metrics' own recursion
+(:func:`seatctl.metrics.sos.filter_in_place`).
 
 The reverse pass is the adjoint of exactly those discrete operations:
 
@@ -32,14 +32,19 @@ from numpy.typing import NDArray
 
 from seatctl.kernels.jit import kernel
 from seatctl.kernels.model.plant import PlantParams, suspension_force
+from seatctl.metrics.sos import filter_in_place
+
+#: The metrics' SOS recursion, compiled with this module's kernels so they can call it.
+_filter_in_place = kernel(filter_in_place)
 
 
 @kernel
 def sos_filter(sos: NDArray[np.float64], x: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     """Filter ``x`` from rest through second-order sections (direct form II transposed).
 
-    The recursion of ``scipy.signal.sosfilt`` with rows ``[b0, b1, b2, 1, a1, a2]``, here a
-    kernel so that the optimiser's inner loop stays compiled.
+    :func:`seatctl.metrics.sos.filter_in_place`, the recursion behind
+    :func:`seatctl.metrics.weighting.apply_wk`, on a copy: a kernel so that the
+    optimiser's inner loop stays compiled.
 
     Parameters
     ----------
@@ -53,17 +58,7 @@ def sos_filter(sos: NDArray[np.float64], x: NDArray[np.float64], out: NDArray[np
     n = x.shape[0]
     for i in range(n):
         out[i] = x[i]
-    for s in range(sos.shape[0]):
-        b0, b1, b2 = sos[s, 0], sos[s, 1], sos[s, 2]
-        a1, a2 = sos[s, 4], sos[s, 5]
-        z1 = 0.0
-        z2 = 0.0
-        for i in range(n):
-            xi = out[i]
-            yi = b0 * xi + z1
-            z1 = b1 * xi - a1 * yi + z2
-            z2 = b2 * xi - a2 * yi
-            out[i] = yi
+    _filter_in_place(sos, out)
 
 
 @kernel

@@ -79,7 +79,8 @@ def test_sos_filter_is_the_metrics_wk_weighting() -> None:
     x = np.random.default_rng(1).standard_normal(5000)
     out = np.empty_like(x)
     sos_filter(wk_sos(1000.0), x, out)
-    np.testing.assert_allclose(out, apply_wk(x, 1000.0), rtol=0, atol=1e-12)
+    # One recursion for both: the bound's objective is the metrics' a_w to the last bit.
+    np.testing.assert_array_equal(out, apply_wk(x, 1000.0))
     np.testing.assert_allclose(out, signal.sosfilt(wk_sos(1000.0), x), rtol=0, atol=1e-12)
 
 
