@@ -65,14 +65,30 @@ def run(args: argparse.Namespace) -> int:
         )
         payload["latency"] = result.as_dict()
     else:
-        from seatctl.studies.bench import closed_loop_speed, controller_tick_time, plant_speed
+        from seatctl.studies.bench import (
+            closed_loop_speed,
+            controller_tick_time,
+            plant_speed,
+            whole_simulate_cost,
+        )
 
         plant = plant_speed(config, repeats=args.repeats)
         loop = closed_loop_speed(config, repeats=args.repeats)
         tick = controller_tick_time(config)
+        whole = whole_simulate_cost(config, repeats=args.repeats)
+        kernel_ms = 1e3 / loop.realtime_factor
         payload["plant"] = {**asdict(plant), "realtime_factor": plant.realtime_factor}
-        payload["closed_loop"] = {**asdict(loop), "realtime_factor": loop.realtime_factor}
+        payload["closed_loop"] = {
+            **asdict(loop),
+            "realtime_factor": loop.realtime_factor,
+            "ms_per_simulated_s": kernel_ms,
+        }
         payload["controller_tick"] = asdict(tick)
+        payload["whole_simulate"] = {
+            **asdict(whole),
+            "ms_per_simulated_s": whole.ms_per_simulated_s,
+            "ratio_to_closed_loop": whole.ms_per_simulated_s / kernel_ms,
+        }
     if args.json:
         print_json(payload)
         return 0
@@ -107,6 +123,12 @@ def run(args: argparse.Namespace) -> int:
             f"(median of {r['repeats']}, min {r['min_wall_s'] * 1e3:.1f}, max "
             f"{r['max_wall_s'] * 1e3:.1f}): {r['realtime_factor']:.0f}x real time"
         )
+    w = payload["whole_simulate"]
+    print(
+        f"{w['what']}: {w['ms_per_simulated_s']:.2f} ms per simulated s (median of "
+        f"{w['repeats']}), {w['ratio_to_closed_loop']:.2f}x the closed loop's "
+        f"{payload['closed_loop']['ms_per_simulated_s']:.2f} ms"
+    )
     t = payload["controller_tick"]
     print(
         f"controller tick ({t['controller']}, as the daemon calls it): median "

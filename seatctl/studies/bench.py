@@ -3,7 +3,9 @@
 - plant: the passive seat (0 A) on EM3, as a multiple of real time;
 - closed loop: ABC-C with estimator and watchdog on EM3, as a multiple of real time;
 - controller tick: one :func:`~seatctl.kernels.tick.control_tick` call from Python, the
-  way the daemon makes it (median and p99 of per-call times).
+  way the daemon makes it (median and p99 of per-call times);
+- whole simulate: what one more simulated second costs ``seatctl simulate`` end to end
+  (excitation, closed loop and metrics), from runs of two lengths, beside the kernel's.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from seatctl.config import Config, with_overrides
 from seatctl.excitation import make_excitation
 from seatctl.kernels.control.controller import Controller
 from seatctl.kernels.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
-from seatctl.kernels.simulation import simulate_trace
+from seatctl.kernels.simulation import simulate, simulate_trace
 from seatctl.kernels.tick import control_tick
 from seatctl.kernels.watchdog import new_watchdog_state, watchdog_params
 
@@ -95,6 +97,67 @@ def closed_loop_speed(
         },
     )
     return _simulation_speed(cfg, f"closed loop ({controller}, EM3)", repeats)
+
+
+@dataclass(frozen=True, slots=True)
+class MarginalCost:
+    """Median wall time of the whole simulation at two durations, and their difference."""
+
+    what: str
+    short_s: float
+    long_s: float
+    repeats: int
+    median_short_wall_s: float
+    median_long_wall_s: float
+
+    @property
+    def ms_per_simulated_s(self) -> float:
+        """Wall milliseconds per additional simulated second (medians)."""
+        extra_wall_s = self.median_long_wall_s - self.median_short_wall_s
+        return 1e3 * extra_wall_s / (self.long_s - self.short_s)
+
+
+def whole_simulate_cost(
+    config: Config,
+    repeats: int = 7,
+    short_s: float = 10.0,
+    long_s: float = 310.0,
+    controller: str = "abcc",
+) -> MarginalCost:
+    """What one more simulated second costs :func:`~seatctl.kernels.simulation.simulate`.
+
+    Excitation synthesis, closed loop and both metrics sets, as ``seatctl simulate`` runs
+    them on EM3; the difference of a long and a short run leaves out what every run pays
+    once (kernel loading, configuration), so the figure compares with the closed loop's
+    ``1000 / realtime_factor``. Short and long runs alternate, so a change in the
+    machine's load reaches both.
+    """
+    cfgs = [
+        with_overrides(
+            config,
+            {
+                "controller.name": controller,
+                "excitation.name": "em3",
+                "excitation.duration_s": duration_s,
+            },
+        )
+        for duration_s in (short_s, long_s)
+    ]
+    simulate(cfgs[0])  # compile or load the cached kernels first
+    walls: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for cfg, wall in zip(cfgs, walls, strict=True):
+            start = time.perf_counter()
+            simulate(cfg)
+            wall.append(time.perf_counter() - start)
+    return MarginalCost(
+        what=f"whole simulate ({controller}, EM3, {long_s:g} s - {short_s:g} s)",
+        short_s=short_s,
+        long_s=long_s,
+        repeats=repeats,
+        median_short_wall_s=statistics.median(walls[0]),
+        median_long_wall_s=statistics.median(walls[1]),
+    )
 
 
 def controller_tick_time(
