@@ -234,8 +234,10 @@ class ControllerConfig:
     mass_forget_s: float = fld(
         30.0, lo=1.0, hi=3600.0, doc="memory of the seated-mass least squares"
     )
+    # Below 0.01 Hz the high-pass would take longer to settle than any run (and at a
+    # denormal corner its settle time is not even a number).
     mass_band_low_hz: float = fld(
-        0.5, lo=0.0, lo_open=True, hi=10.0, doc="mass identification band-pass, lower corner"
+        0.5, lo=0.01, hi=10.0, doc="mass identification band-pass, lower corner"
     )
     mass_band_high_hz: float = fld(
         10.0, lo=0.0, lo_open=True, hi=100.0, doc="mass identification band-pass, upper corner"

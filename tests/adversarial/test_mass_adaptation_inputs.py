@@ -40,6 +40,8 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     [
         ("controller.mass_band_high_hz=0.3", "controller.mass_band_high_hz"),
         ("controller.mass_band_low_hz=0", "controller.mass_band_low_hz"),
+        # A denormal corner once passed the bounds and overflowed the settle time.
+        ("controller.mass_band_low_hz=2.2250738585e-313", "controller.mass_band_low_hz"),
         ("controller.mass_forget_s=0.01", "controller.mass_forget_s"),
         ("controller.mass_min_excitation_m_s2=-1", "controller.mass_min_excitation_m_s2"),
         ("controller.model_delay_s=-0.5", "controller.model_delay_s"),
