@@ -47,6 +47,8 @@ class FakePeer(ABC):
             Addresses that override its settings (``host:port``), where it has them.
         thermal_at_s
             Raise the amplifier's thermal flag this long after the start (a drill).
+        **options
+            Peer-specific options a registered fake may take (the built-ins take none).
 
         Raises
         ------

@@ -91,6 +91,8 @@ def setting(
         Inclusive bounds for numbers (``lo_open`` makes the lower bound exclusive).
     choices
         Allowed strings.
+    lo_open
+        Make the lower bound exclusive (a rate or a time that must be above 0).
     doc
         One line saying what the key means, with its unit.
 

@@ -156,6 +156,7 @@ def compute_metrics(
     mtvv_window_s: float = 1.0,
     t0_s: float = 0.0,
     refuse_overflow: bool = False,
+    dominant: bool = True,
 ) -> Metrics:
     """Compute the metrics set of one record (DESIGN §7; ISO 2631-1:1997, 6).
 
@@ -186,6 +187,9 @@ def compute_metrics(
         their squares or fourth powers are not finite), instead of returning inf, NaN or
         a crest factor of 0. For a recording a user gives; a run's own summary keeps
         whatever it can compute.
+    dominant
+        Find the dominant frequency and its amplitude (an FFT of the whole window and its
+        refinement, the costliest metric); NaN when False.
 
     Returns
     -------
@@ -228,8 +232,14 @@ def compute_metrics(
         base_w = check("acc_base", "the Wk weighting", lambda: apply_wk(base, fs_hz))
         base_fw = check("acc_base", "fw_rms", lambda: fw_rms(base_w[start:]))
         seat_ratio = seat_fw / base_fw if base_fw > 0.0 else math.nan
-    dom_hz, dom_amp = check(
-        "acc_seat", "the dominant frequency", lambda: dominant_frequency_amplitude(seat_win, fs_hz)
+    dom_hz, dom_amp = (
+        check(
+            "acc_seat",
+            "the dominant frequency",
+            lambda: dominant_frequency_amplitude(seat_win, fs_hz),
+        )
+        if dominant
+        else (math.nan, math.nan)
     )
     seat_vdv = check("acc_seat", "vdv", lambda: vdv(seat_w, fs_hz))
     seat_mtvv = check("acc_seat", "mtvv", lambda: mtvv(seat_w, fs_hz, mtvv_window_s))
@@ -268,8 +278,11 @@ def base_metrics(
 ) -> Metrics:
     """The same metrics set for the base (excitation) acceleration on its own.
 
-    ``fw_rms``, ``vdv``, ``mtvv``, ``crest``, ``acc_pp``, ``acc_peak`` and the dominant
-    frequency describe the base signal; ``seat``, ``rms_rd``, ``rd_pp`` and ``i_mean``
+    ``fw_rms``, ``vdv``, ``mtvv``, ``crest``, ``acc_pp`` and ``acc_peak`` describe the
+    base signal; ``seat``, ``rms_rd``, ``rd_pp``, ``i_mean`` and the dominant frequency
+    (which no command reports for the base, and which costs as much as the rest together)
     are NaN. Parameters as in :func:`compute_metrics`.
     """
-    return compute_metrics(acc_base, fs_hz, skip_s=skip_s, mtvv_window_s=mtvv_window_s, t0_s=t0_s)
+    return compute_metrics(
+        acc_base, fs_hz, skip_s=skip_s, mtvv_window_s=mtvv_window_s, t0_s=t0_s, dominant=False
+    )

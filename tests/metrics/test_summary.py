@@ -84,6 +84,8 @@ def test_base_metrics_has_the_same_keys_and_describes_the_base() -> None:
     assert d["fw_rms"] == pytest.approx(2.0 * float(wk_magnitude(2.0)) / math.sqrt(2), rel=2e-3)
     assert d["acc_peak"] == pytest.approx(2.0, rel=1e-4)
     assert math.isnan(d["seat"])
+    # Nothing reports the base's dominant frequency, and it is the costliest metric.
+    assert math.isnan(m.dominant_hz) and math.isnan(m.dominant_amp)
 
 
 def test_skip_beyond_the_record_is_refused() -> None:
