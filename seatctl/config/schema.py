@@ -24,6 +24,9 @@ from hal import settings as hal_settings
 from hal.errors import HalConfigurationError
 from hal.limits import I_MAX_HARD_LIMIT_A
 from hal.settings import HostLimits, SettingsError
+
+# One declaration for the application's keys and the backends' settings.
+from hal.settings import setting as fld
 from seatctl.config.checks import run_config_checks
 from seatctl.config.controllers import CONTROLLERS
 from seatctl.config.strict_yaml import DuplicateKeyError, MergeKeyError, parse_yaml
@@ -33,34 +36,6 @@ from seatctl.io.textfile import MAX_YAML_BYTES, read_user_text
 __all__ = ["I_MAX_HARD_LIMIT_A"]  # the hard ceiling of the damper current lives in hal
 
 T = TypeVar("T")
-
-
-def fld(
-    default: Any,
-    *,
-    lo: float | None = None,
-    hi: float | None = None,
-    choices: tuple[str, ...] | None = None,
-    lo_open: bool = False,
-    doc: str = "",
-) -> Any:
-    """Declare a config field with its allowed range or choices.
-
-    Parameters
-    ----------
-    default
-        Value used when the YAML file does not set the key.
-    lo, hi
-        Inclusive bounds for numbers (``lo_open`` makes the lower bound exclusive).
-    choices
-        Allowed strings.
-    lo_open
-        The lower bound is excluded: a value equal to ``lo`` is refused.
-    doc
-        One line shown in error messages and in the key table of docs/contracts/config.md.
-    """
-    # One declaration for the application's keys and the backends' (hal.settings).
-    return hal_settings.setting(default, lo=lo, hi=hi, choices=choices, lo_open=lo_open, doc=doc)
 
 
 def section(cls: type[T]) -> type[T]:
