@@ -28,6 +28,7 @@ _PACKAGE = Path(__file__).resolve().parent
 #: Files whose kernels inline each other; all of them key the cache.
 _KERNEL_SOURCES = (
     "jit.py",
+    "layout.py",
     "model/spring.py",
     "model/damper.py",
     "model/plant.py",

@@ -145,8 +145,8 @@ def backstepping_step(
     compensator: int,
     state: NDArray[np.float64],
     est: NDArray[np.float64],
-    rec: NDArray[np.float64],
     mass_kg: float,
+    rec: NDArray[np.float64],
 ) -> float:
     """One tick of ABC (``COMP_NONE``) or ABC-C; returns the commanded current [A].
 
@@ -161,12 +161,12 @@ def backstepping_step(
         held current, force memory), updated in place.
     est
         The state estimate ``[x, xd, z, zd, q, qd, ...]``.
-    rec
-        What the controller wants recorded, written in place.
     mass_kg
         The identified seated mass M^ [kg], or 0 for a law without the identification.
         With ``controller.abcc_theta = identified`` theta^ = 1/M^; otherwise theta^
         adapts with the paper's law (eq. 30-32). The back-off frequencies scale with it.
+    rec
+        What the controller wants recorded, written in place.
     """
     x, xd, z, zd, q, qd = est[EST_X], est[EST_XD], est[EST_Z], est[EST_ZD], est[EST_Q], est[EST_QD]
     m = p.model

@@ -84,18 +84,18 @@ def controller_step(
         Record vector (desired force, reference states, theta^, ...), written in place.
     """
     if p.kind == KIND_ABC:
-        return backstepping_step(p, COMP_NONE, state, est, rec, 0.0)
+        return backstepping_step(p, COMP_NONE, state, est, 0.0, rec)
     if p.kind == KIND_ABCC:
         at = int(p.coef[COEF_MASS_AT])
         mass_kg = mass_estimate_step(
             p.coef, COEF_MASS, p.model, state, at, est[EST_ACC_SEAT], est[EST_Q], est[EST_QD]
         )
-        current = backstepping_step(p, COMP_PREDICTIVE, state, est, rec, mass_kg)
+        current = backstepping_step(p, COMP_PREDICTIVE, state, est, mass_kg, rec)
         mass_estimate_command(p.coef, COEF_MASS, state, at, current)
         rec[REC_MASS] = mass_kg
         return current
     if p.kind == KIND_ABCC_PAPER:
-        return backstepping_step(p, COMP_PAPER, state, est, rec, 0.0)
+        return backstepping_step(p, COMP_PAPER, state, est, 0.0, rec)
     rec[:] = 0.0
     if p.kind == KIND_SKYHOOK:
         return skyhook_step(p, est)

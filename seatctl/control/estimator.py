@@ -30,17 +30,65 @@ from numpy.typing import NDArray
 
 from seatctl.config import EstimatorConfig
 from seatctl.jit import kernel
+from seatctl.layout import declare_layout
 
-#: Indices of the estimate vector every controller receives.
-EST_X, EST_XD, EST_Z, EST_ZD, EST_Q, EST_QD, EST_ACC_SEAT, EST_ACC_BASE = range(8)
-ESTIMATE_SIZE = 8
+#: The estimate vector every controller receives.
+ESTIMATE = declare_layout(
+    "estimate",
+    ("x", 1),
+    ("xd", 1),
+    ("z", 1),
+    ("zd", 1),
+    ("q", 1),
+    ("qd", 1),
+    ("acc_seat", 1),
+    ("acc_base", 1),
+)
+EST_X = ESTIMATE["x"]
+EST_XD = ESTIMATE["xd"]
+EST_Z = ESTIMATE["z"]
+EST_ZD = ESTIMATE["zd"]
+EST_Q = ESTIMATE["q"]
+EST_QD = ESTIMATE["qd"]
+EST_ACC_SEAT = ESTIMATE["acc_seat"]
+EST_ACC_BASE = ESTIMATE["acc_base"]
+ESTIMATE_SIZE = ESTIMATE.size
 
-# Indices into the estimator state vector.
-_OFF_SEAT, _OFF_BASE, _OFF_RD = 0, 1, 2
-_SUM_SEAT, _SUM_BASE, _SUM_RD, _COUNT = 3, 4, 5, 6
-_G_SEAT, _H_SEAT_V, _H_SEAT_X, _G_BASE, _H_BASE_V = 7, 9, 11, 13, 15
-_OBS, _U_PREV = 17, 19
-STATE_SIZE = 21
+# The estimator state: offsets and their at-rest sums first (kept by a reset), then the
+# filters (biquads in direct form II transposed, two slots each), the observer and its
+# previous input.
+_STATE = declare_layout(
+    "estimator state",
+    ("offset_seat", 1),
+    ("offset_base", 1),
+    ("offset_rel_disp", 1),
+    ("sum_seat", 1),
+    ("sum_base", 1),
+    ("sum_rel_disp", 1),
+    ("count", 1),
+    ("g_seat", 2),
+    ("h_seat_v", 2),
+    ("h_seat_x", 2),
+    ("g_base", 2),
+    ("h_base_v", 2),
+    ("observer", 2),
+    ("u_prev", 2),
+)
+_OFF_SEAT = _STATE["offset_seat"]
+_OFF_BASE = _STATE["offset_base"]
+_OFF_RD = _STATE["offset_rel_disp"]
+_SUM_SEAT = _STATE["sum_seat"]
+_SUM_BASE = _STATE["sum_base"]
+_SUM_RD = _STATE["sum_rel_disp"]
+_COUNT = _STATE["count"]
+_G_SEAT = _STATE["g_seat"]
+_H_SEAT_V = _STATE["h_seat_v"]
+_H_SEAT_X = _STATE["h_seat_x"]
+_G_BASE = _STATE["g_base"]
+_H_BASE_V = _STATE["h_base_v"]
+_OBS = _STATE["observer"]
+_U_PREV = _STATE["u_prev"]
+STATE_SIZE = _STATE.size
 
 
 class EstimatorParams(NamedTuple):
@@ -164,23 +212,23 @@ def estimator_finish_calibration(state: NDArray[np.float64]) -> None:
 
 @kernel
 def estimator_step(
+    p: EstimatorParams,
     state: NDArray[np.float64],
     acc_seat: float,
     acc_base: float,
     rel_disp: float,
-    p: EstimatorParams,
     est: NDArray[np.float64],
 ) -> None:
     """Update the estimate with one sample.
 
     Parameters
     ----------
+    p
+        Filter coefficients.
     state
         Estimator state, updated in place.
     acc_seat, acc_base, rel_disp
         Measured channels [m/s^2, m/s^2, m].
-    p
-        Filter coefficients.
     est
         Output ``[x, xd, z, zd, q, qd, acc_seat, acc_base]`` (offsets removed).
     """

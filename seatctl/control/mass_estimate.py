@@ -43,35 +43,62 @@ from numpy.typing import NDArray
 
 from seatctl.control.estimator import bilinear_biquad
 from seatctl.jit import kernel
+from seatctl.layout import declare_layout
 from seatctl.model.plant import PlantParams, suspension_force
 
-# Layout of the estimator's block of the state vector, relative to its start.
-M_HAT = 0
-SUM_AA = 1
-SUM_AF = 2
-I_MODEL = 3
-BP_FORCE = 4  # two biquads, two states each
-BP_ACC = 8
-CMD_POS = 12
-SETTLE = 13
-CMD_RING = 14
+# Layout of the estimator's block of the state vector, relative to its start; the ring
+# of past commands follows the fixed part (its length is ``C_RING_SIZE`` of the coefficients).
+_STATE = declare_layout(
+    "mass identification state",
+    ("m_hat", 1),
+    ("sum_aa", 1),
+    ("sum_af", 1),
+    ("i_model", 1),
+    ("bp_force", 4),  # two biquads, two states each
+    ("bp_acc", 4),
+    ("cmd_pos", 1),
+    ("settle", 1),
+)
+M_HAT = _STATE["m_hat"]
+SUM_AA = _STATE["sum_aa"]
+SUM_AF = _STATE["sum_af"]
+I_MODEL = _STATE["i_model"]
+BP_FORCE = _STATE["bp_force"]
+BP_ACC = _STATE["bp_acc"]
+CMD_POS = _STATE["cmd_pos"]
+SETTLE = _STATE["settle"]
+CMD_RING = _STATE.size
 
 # Layout of its block of the coefficient vector. The coefficients travel as one float
 # array rather than as fields of the parameter tuple: the daemon hands the parameters to
 # the compiled tick from Python every tick, and each field costs time to convert there,
 # an array almost none.
-C_HIGH_PASS = 0  # biquad (b0, b1, b2, a1, a2), a0 = 1
-C_LOW_PASS = 5
-C_FORGET = 10
-C_MIN_INFO = 11
-C_MASS_MIN = 12
-C_MASS_MAX = 13
-C_MASS_INIT = 14
-C_DELAY_FRACTION = 15
-C_LAG_STEP = 16
-C_SETTLE_TICKS = 17
-C_RING_SIZE = 18
-COEF_SIZE = 19
+_COEF = declare_layout(
+    "mass identification coefficients",
+    ("high_pass", 5),  # biquad (b0, b1, b2, a1, a2), a0 = 1
+    ("low_pass", 5),
+    ("forget", 1),
+    ("min_info", 1),
+    ("mass_min", 1),
+    ("mass_max", 1),
+    ("mass_init", 1),
+    ("delay_fraction", 1),
+    ("lag_step", 1),
+    ("settle_ticks", 1),
+    ("ring_size", 1),
+)
+C_HIGH_PASS = _COEF["high_pass"]
+C_LOW_PASS = _COEF["low_pass"]
+C_FORGET = _COEF["forget"]
+C_MIN_INFO = _COEF["min_info"]
+C_MASS_MIN = _COEF["mass_min"]
+C_MASS_MAX = _COEF["mass_max"]
+C_MASS_INIT = _COEF["mass_init"]
+C_DELAY_FRACTION = _COEF["delay_fraction"]
+C_LAG_STEP = _COEF["lag_step"]
+C_SETTLE_TICKS = _COEF["settle_ticks"]
+C_RING_SIZE = _COEF["ring_size"]
+COEF_SIZE = _COEF.size
 
 
 def biquad(

@@ -16,6 +16,7 @@ from seatctl.control.passive_gate import STATE_SIZE as GATE_STATE_SIZE
 from seatctl.control.passive_gate import passive_gate_coefficients
 from seatctl.control.reference import STATE_SIZE as REFERENCE_STATE_SIZE
 from seatctl.control.reference import ReferenceParams, reference_params
+from seatctl.layout import declare_layout
 from seatctl.model.plant import PlantParams, plant_params
 
 #: Controller kinds, by config name.
@@ -35,39 +36,69 @@ COMP_NONE, COMP_PAPER, COMP_PREDICTIVE = 0, 1, 2
 # velocity and acceleration (back-off), the low-passed accelerations (prediction), the
 # current held by the release-rate limit, then the force memory ring, then the blocks of
 # the seated-mass identification and of the passive gate (their offsets are in ``coef``).
-THETA_HAT = REFERENCE_STATE_SIZE
-MS_REL_VEL = THETA_HAT + 1
-MS_REL_ACC = MS_REL_VEL + 1
-LP_ACC_SEAT = MS_REL_ACC + 1
-LP_ACC_REL = LP_ACC_SEAT + 1
-HELD_CURRENT = LP_ACC_REL + 1
-RING_POS = HELD_CURRENT + 1
-RING_START = RING_POS + 1
+_STATE = declare_layout(
+    "controller state",
+    ("reference", REFERENCE_STATE_SIZE),
+    ("theta_hat", 1),
+    ("ms_rel_vel", 1),
+    ("ms_rel_acc", 1),
+    ("lp_acc_seat", 1),
+    ("lp_acc_rel", 1),
+    ("held_current", 1),
+    ("ring_pos", 1),
+)
+THETA_HAT = _STATE["theta_hat"]
+MS_REL_VEL = _STATE["ms_rel_vel"]
+MS_REL_ACC = _STATE["ms_rel_acc"]
+LP_ACC_SEAT = _STATE["lp_acc_seat"]
+LP_ACC_REL = _STATE["lp_acc_rel"]
+HELD_CURRENT = _STATE["held_current"]
+RING_POS = _STATE["ring_pos"]
+#: The force memory ring starts after the fixed part; its length depends on tau_c.
+RING_START = _STATE.size
 
 # The coefficient vector ``ControllerParams.coef``: the mass identification's block, the
 # passive gate's block, abcc's use of them, and where their state blocks start.
-COEF_MASS = 0
-COEF_GATE = COEF_MASS + MASS_COEF_SIZE
-COEF_THETA_IDENTIFIED = COEF_GATE + GATE_COEF_SIZE
-COEF_BACKOFF_MASS_REF = COEF_THETA_IDENTIFIED + 1
-COEF_MASS_AT = COEF_BACKOFF_MASS_REF + 1
-COEF_GATE_AT = COEF_MASS_AT + 1
-COEF_SIZE = COEF_GATE_AT + 1
+_COEF = declare_layout(
+    "controller coefficients",
+    ("mass", MASS_COEF_SIZE),
+    ("gate", GATE_COEF_SIZE),
+    ("theta_identified", 1),
+    ("backoff_mass_ref", 1),
+    ("mass_at", 1),
+    ("gate_at", 1),
+)
+COEF_MASS = _COEF["mass"]
+COEF_GATE = _COEF["gate"]
+COEF_THETA_IDENTIFIED = _COEF["theta_identified"]
+COEF_BACKOFF_MASS_REF = _COEF["backoff_mass_ref"]
+COEF_MASS_AT = _COEF["mass_at"]
+COEF_GATE_AT = _COEF["gate_at"]
+COEF_SIZE = _COEF.size
 
 #: What every controller writes to its record vector each tick.
 #: ``mass_estimate`` is the law's estimate of the seated mass [kg] (0 for a law without).
-REC_FORCE, REC_X1R, REC_X2R, REC_THETA, REC_E1, REC_E2, REC_S, REC_MASS = range(8)
-RECORD_SIZE = 8
-RECORD_NAMES = (
-    "force_desired",
-    "x1r",
-    "x2r",
-    "theta_hat",
-    "e1",
-    "e2",
-    "comp_s",
-    "mass_estimate",
+RECORD = declare_layout(
+    "controller record",
+    ("force_desired", 1),
+    ("x1r", 1),
+    ("x2r", 1),
+    ("theta_hat", 1),
+    ("e1", 1),
+    ("e2", 1),
+    ("comp_s", 1),
+    ("mass_estimate", 1),
 )
+REC_FORCE = RECORD["force_desired"]
+REC_X1R = RECORD["x1r"]
+REC_X2R = RECORD["x2r"]
+REC_THETA = RECORD["theta_hat"]
+REC_E1 = RECORD["e1"]
+REC_E2 = RECORD["e2"]
+REC_S = RECORD["comp_s"]
+REC_MASS = RECORD["mass_estimate"]
+RECORD_SIZE = RECORD.size
+RECORD_NAMES = RECORD.names()
 
 
 class ControllerParams(NamedTuple):

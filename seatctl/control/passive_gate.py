@@ -31,29 +31,52 @@ from numpy.typing import NDArray
 
 from seatctl.control.mass_estimate import biquad, biquad_step
 from seatctl.jit import kernel
+from seatctl.layout import declare_layout
 from seatctl.model.plant import PlantParams, suspension_force
 
 # Layout of the gate's block of the state vector, relative to its start.
-Q_FREE = 0
-QD_FREE = 1
-W_FREE = 2  # three biquads, two states each
-W_BASE = 8
-MS_FREE = 14
-MS_BASE = 15
-COUNT = 16
-STATE_SIZE = 17
+_STATE = declare_layout(
+    "passive gate state",
+    ("q_free", 1),
+    ("qd_free", 1),
+    ("w_free", 6),  # three biquads, two states each
+    ("w_base", 6),
+    ("ms_free", 1),
+    ("ms_base", 1),
+    ("count", 1),
+)
+Q_FREE = _STATE["q_free"]
+QD_FREE = _STATE["qd_free"]
+W_FREE = _STATE["w_free"]
+W_BASE = _STATE["w_base"]
+MS_FREE = _STATE["ms_free"]
+MS_BASE = _STATE["ms_base"]
+COUNT = _STATE["count"]
+STATE_SIZE = _STATE.size
 
 # Layout of its coefficients (one float vector, as for the mass identification).
-C_ENABLED = 0
-C_HIGH_PASS = 1  # biquads (b0, b1, b2, a1, a2)
-C_TRANSITION = 6
-C_STEP = 11
-C_ALPHA = 16
-C_DECIDE_TICKS = 17
-C_RATIO_START = 18
-C_RATIO_END = 19
-C_PERIOD = 20
-COEF_SIZE = 21
+_COEF = declare_layout(
+    "passive gate coefficients",
+    ("enabled", 1),
+    ("high_pass", 5),  # biquads (b0, b1, b2, a1, a2)
+    ("transition", 5),
+    ("step", 5),
+    ("alpha", 1),
+    ("decide_ticks", 1),
+    ("ratio_start", 1),
+    ("ratio_end", 1),
+    ("period", 1),
+)
+C_ENABLED = _COEF["enabled"]
+C_HIGH_PASS = _COEF["high_pass"]
+C_TRANSITION = _COEF["transition"]
+C_STEP = _COEF["step"]
+C_ALPHA = _COEF["alpha"]
+C_DECIDE_TICKS = _COEF["decide_ticks"]
+C_RATIO_START = _COEF["ratio_start"]
+C_RATIO_END = _COEF["ratio_end"]
+C_PERIOD = _COEF["period"]
+COEF_SIZE = _COEF.size
 
 
 def passive_gate_coefficients(

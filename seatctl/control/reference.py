@@ -18,9 +18,14 @@ from numpy.typing import NDArray
 
 from seatctl.config import ControllerConfig
 from seatctl.jit import kernel
+from seatctl.layout import declare_layout
 
-X1R, Y1, Y2, J2 = 0, 1, 2, 3
-STATE_SIZE = 4
+_STATE = declare_layout("reference model state", ("x1r", 1), ("y1", 1), ("y2", 1), ("j2", 1))
+X1R = _STATE["x1r"]
+Y1 = _STATE["y1"]
+Y2 = _STATE["y2"]
+J2 = _STATE["j2"]
+STATE_SIZE = _STATE.size
 
 
 class ReferenceParams(NamedTuple):

@@ -16,13 +16,17 @@ from numpy.typing import NDArray
 
 from seatctl.config import PlantConfig
 from seatctl.jit import kernel
+from seatctl.layout import declare_layout
 from seatctl.model.damper import DamperParams, damper_force, damper_params
 from seatctl.model.geometry import force_ratios
 from seatctl.model.spring import SpringParams, spring_force, spring_params
 
-#: Indices into the plant state vector.
-Q, QD, IA = 0, 1, 2
-STATE_SIZE = 3
+#: The plant state vector: relative displacement and velocity, the damper's actual current.
+STATE = declare_layout("plant state", ("q", 1), ("qd", 1), ("i_actual", 1))
+Q = STATE["q"]
+QD = STATE["qd"]
+IA = STATE["i_actual"]
+STATE_SIZE = STATE.size
 
 
 class PlantParams(NamedTuple):

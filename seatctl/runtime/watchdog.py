@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from seatctl.config import I_MAX_HARD_LIMIT_A, WatchdogConfig
 from seatctl.jit import kernel
+from seatctl.layout import declare_layout
 
 #: Trip reasons (indices into the counters).
 REASON_NONE, REASON_NONFINITE, REASON_STALE, REASON_OUT_OF_RANGE, REASON_OVERRUN = range(5)
@@ -31,10 +32,28 @@ REASON_STALL = 6
 REASON_NAMES = ("none", "nonfinite", "stale", "out_of_range", "overrun", "amplifier", "stall")
 _N_REASONS = len(REASON_NAMES)
 
-# State vector layout (_AGE: the newest sample's age at the last tick [s]).
-_AGE, _CLEAN, _OVERRUNS, _LATCHED, LAST_COMMAND, _RESET, _ACTIVE = range(7)
-_COUNTS = 7
-STATE_SIZE = _COUNTS + len(REASON_NAMES)
+# State vector layout (age: the newest sample's age at the last tick [s]; counts: trips
+# so far, one slot per reason).
+_STATE = declare_layout(
+    "watchdog state",
+    ("age", 1),
+    ("clean", 1),
+    ("overruns", 1),
+    ("latched", 1),
+    ("last_command", 1),
+    ("reset", 1),
+    ("active", 1),
+    ("counts", _N_REASONS),
+)
+_AGE = _STATE["age"]
+_CLEAN = _STATE["clean"]
+_OVERRUNS = _STATE["overruns"]
+_LATCHED = _STATE["latched"]
+LAST_COMMAND = _STATE["last_command"]
+_RESET = _STATE["reset"]
+_ACTIVE = _STATE["active"]
+_COUNTS = _STATE["counts"]
+STATE_SIZE = _STATE.size
 
 
 class WatchdogParams(NamedTuple):

@@ -35,7 +35,7 @@ def test_velocities_at_2_hz_within_2_percent_and_5_degrees() -> None:
     state, est = new_estimator_state(), np.zeros(ESTIMATE_SIZE)
     out = np.zeros((len(t), 3))
     for k in range(len(t)):
-        estimator_step(state, acc_seat[k], acc_base[k], q[k], p, est)
+        estimator_step(p, state, acc_seat[k], acc_base[k], q[k], est)
         out[k] = est[EST_XD], est[EST_ZD], est[EST_QD]
     keep = t > 40.0  # the 0.1 Hz DC blocks have settled
     truths = (np.gradient(x, 1 / FS), np.gradient(z, 1 / FS), np.gradient(q, 1 / FS))
