@@ -18,7 +18,8 @@ from seatctl.config import Config, with_overrides
 from seatctl.control.controller import Controller
 from seatctl.control.estimator import ESTIMATE_SIZE, estimator_params, new_estimator_state
 from seatctl.excitation import make_excitation
-from seatctl.runtime.tick import control_tick
+from seatctl.jit import bound_entry
+from seatctl.runtime.tick import TickInputs, TickOutputs, TickParams, TickState, control_tick
 from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params
 from seatctl.simulation import simulate_trace
 
@@ -104,23 +105,24 @@ def controller_tick_time(
     cfg = with_overrides(config, {"controller.name": controller})
     period_s = cfg.runtime.period_s
     ctrl = Controller(cfg)
-    ep, est_state = estimator_params(cfg.estimator, period_s), new_estimator_state()
-    wp, wd_state = watchdog_params(cfg.watchdog), new_watchdog_state()
-    est = np.zeros(ESTIMATE_SIZE)
+    params = TickParams(
+        estimator_params(cfg.estimator, period_s), ctrl.params, watchdog_params(cfg.watchdog)
+    )
+    state = TickState(new_estimator_state(), ctrl.state, new_watchdog_state())
+    outputs = TickOutputs(np.zeros(ESTIMATE_SIZE), ctrl.record)
     rng = np.random.default_rng(0)
     samples = rng.standard_normal((calls, 3)) * np.array([1.0, 1.0, 0.002])
     times = np.empty(calls)
     perf = time.perf_counter
-    cp, cs, rec = ctrl.params, ctrl.state, ctrl.record
-    control_tick(
-        ep, est_state, cp, cs, wp, wd_state, True, 0.0, False, 0.0, 0.0, 0.0, False, False, est, rec
+    # Bound to its compiled entry as the daemon's loop binds it (seatctl.jit.bound_entry).
+    tick = bound_entry(
+        control_tick, params, state, TickInputs(True, 0.0, 0.0, 0.0, 0.0, False, False), outputs
     )
+    tick(params, state, TickInputs(True, 0.0, 0.0, 0.0, 0.0, False, False), outputs)
     for k in range(calls):
         a, b, c = float(samples[k, 0]), float(samples[k, 1]), float(samples[k, 2])
         start = perf()
-        control_tick(
-            ep, est_state, cp, cs, wp, wd_state, True, 0.0, False, a, b, c, False, False, est, rec
-        )
+        tick(params, state, TickInputs(True, 0.0, a, b, c, False, False), outputs)
         times[k] = perf() - start
     return TickResult(
         controller=controller,

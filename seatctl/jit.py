@@ -3,7 +3,8 @@
 Kernels are compiled with numba and cached on disk, so a restarted daemon loads machine
 code instead of compiling, and are called both by the 1 kHz daemon, one tick at a time,
 and by the simulator's whole-run loop. Set ``NUMBA_DISABLE_JIT=1`` to run them as plain
-Python.
+Python. :func:`bound_entry` hands the daemon's loop a kernel's compiled entry for the
+bundles it passes every tick, without the dispatcher's per-call type resolution.
 
 numba keys each cached function on its own file only, so a kernel that inlines a kernel
 from another file would keep the old machine code after that other file changed. The
@@ -84,3 +85,33 @@ def kernel(func: F) -> F:
     """Compile ``func`` as a cached, GIL-free numba kernel (no fastmath: results must be
     bit-identical between the per-tick and the whole-run callers)."""
     return cast(F, numba.njit(cache=True, nogil=True)(func))
+
+
+def bound_entry(func: F, *args: Any) -> F:
+    """The compiled entry of kernel ``func`` for the types of ``args``, resolved once.
+
+    A call through numba's dispatcher works out the numba type of every argument first;
+    for a bundle (a NamedTuple of arrays and records) that is done in Python, field by
+    field, and on the daemon's tick costs several times what the tick computes. The
+    loop calls its tick with the same bundles every time, so it resolves the machine code
+    once, here, loading it from the cache (or compiling it) without running it, and then
+    calls it directly.
+
+    Parameters
+    ----------
+    func
+        A :func:`kernel`.
+    *args
+        Example arguments; every later call must pass arguments of exactly these types
+        (the compiled entry converts them without checking the types again).
+
+    Returns
+    -------
+    callable
+        The compiled entry, or ``func`` itself when numba is disabled.
+    """
+    compile_for = getattr(func, "compile", None)
+    if compile_for is None:  # NUMBA_DISABLE_JIT: plain Python
+        return func
+    signature = tuple(numba.typeof(arg) for arg in args)
+    return cast(F, compile_for(signature))

@@ -33,7 +33,7 @@ class Layout:
         ``(block name, length)`` pairs; lengths are whole numbers of at least 1.
     """
 
-    __slots__ = ("name", "_offsets", "_lengths", "size")
+    __slots__ = ("_lengths", "_offsets", "name", "size")
 
     def __init__(self, name: str, blocks: tuple[tuple[str, int], ...]) -> None:
         self.name = name

@@ -10,6 +10,7 @@ numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,7 +23,6 @@ from seatctl.control.estimator import (
     EST_XD,
     EST_ZD,
     ESTIMATE_SIZE,
-    EstimatorParams,
     estimator_calibrate,
     estimator_finish_calibration,
     estimator_params,
@@ -33,7 +33,6 @@ from seatctl.control.estimator import (
 from seatctl.control.params import (
     RECORD_NAMES,
     RECORD_SIZE,
-    ControllerParams,
     controller_params,
     controller_state_size,
 )
@@ -52,9 +51,15 @@ from seatctl.model.plant import (
     seat_acceleration,
 )
 from seatctl.model.sensors import NoiseStream, SensorParams, measure, noise_seed, sensor_params
-from seatctl.runtime.tick import control_tick
+from seatctl.runtime.tick import (
+    TickInputs,
+    TickOutputs,
+    TickParams,
+    TickState,
+    control_tick,
+    control_tick_ideal,
+)
 from seatctl.runtime.watchdog import (
-    WatchdogParams,
     new_watchdog_state,
     trip_counts,
     watchdog_params,
@@ -80,81 +85,163 @@ CHANNELS: tuple[str, ...] = (
     "est_qd",
 )
 _C = {name: i for i, name in enumerate(CHANNELS)}
-_REC0 = _C[RECORD_NAMES[0]]
+# Column numbers as constants the compiled loop can fold in.
+_COL_ACC_SEAT = _C["acc_seat"]
+_COL_ACC_BASE = _C["acc_base"]
+_COL_REL_DISP = _C["rel_disp"]
+_COL_REL_VEL = _C["rel_vel"]
+_COL_Z = _C["z"]
+_COL_ZD = _C["zd"]
+_COL_MEAS = _C["acc_seat_meas"]  # then acc_base_meas, rel_disp_meas
+_COL_I_CMD = _C["i_cmd"]
+_COL_I_ACTUAL = _C["i_actual"]
+_COL_RECORD = _C[RECORD_NAMES[0]]
+_COL_EST_X = _C["est_x"]
+_COL_EST_XD = _C["est_xd"]
+_COL_EST_ZD = _C["est_zd"]
+_COL_EST_QD = _C["est_qd"]
+
+
+class ClosedLoopParams(NamedTuple):
+    """Parameters of a whole simulated run: plant, sensors, the daemon's tick, activation."""
+
+    plant: PlantParams
+    sensors: SensorParams
+    tick: TickParams
+    #: Ticks of the at-rest activation window (sensor offsets measured).
+    rest_ticks: int
+
+
+class ClosedLoopState(NamedTuple):
+    """State of a simulated run: the plant, its command history and the tick's vectors."""
+
+    plant: NDArray[np.float64]
+    history: NDArray[np.float64]
+    tick: TickState
+
+
+class BaseInputs(NamedTuple):
+    """What drives a run: base displacement, velocity, acceleration per tick (one sample
+    more than ticks), and the sensor noise (activation window first)."""
+
+    z: NDArray[np.float64]
+    zd: NDArray[np.float64]
+    zdd: NDArray[np.float64]
+    noise: NDArray[np.float64]
+
+
+@kernel
+def _activate(
+    params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, meas: NDArray[np.float64]
+) -> None:
+    # The seat is at rest and the platform still; offsets are measured.
+    for j in range(params.rest_ticks):
+        measure(0.0, 0.0, 0.0, inputs.noise[j], params.sensors, meas)
+        estimator_calibrate(state.tick.estimator, meas[0], meas[1], meas[2])
+    estimator_finish_calibration(state.tick.estimator)
+
+
+@kernel
+def _sense(
+    params: ClosedLoopParams,
+    state: ClosedLoopState,
+    inputs: BaseInputs,
+    k: int,
+    acc_seat: float,
+    meas: NDArray[np.float64],
+) -> TickInputs:
+    # Tick k's sample as the sim backend delivers it: fresh, no age, no overrun.
+    measure(
+        acc_seat,
+        inputs.zdd[k],
+        state.plant[Q],
+        inputs.noise[params.rest_ticks + k],
+        params.sensors,
+        meas,
+    )
+    return TickInputs(True, 0.0, meas[0], meas[1], meas[2], False, False)
+
+
+@kernel
+def _record_and_advance(
+    params: ClosedLoopParams,
+    state: ClosedLoopState,
+    inputs: BaseInputs,
+    k: int,
+    acc_seat: float,
+    sample: TickInputs,
+    current: float,
+    i_actual: float,
+    outputs: TickOutputs,
+    out: NDArray[np.float64],
+) -> None:
+    # One row of the trace (column order of CHANNELS), then the plant's step on the command.
+    plant, zdd, est, rec = state.plant, inputs.zdd, outputs.estimate, outputs.record
+    row = out[k]
+    row[_COL_ACC_SEAT] = acc_seat
+    row[_COL_ACC_BASE] = zdd[k]
+    row[_COL_REL_DISP] = plant[Q]
+    row[_COL_REL_VEL] = plant[QD]
+    row[_COL_Z] = inputs.z[k]
+    row[_COL_ZD] = inputs.zd[k]
+    row[_COL_MEAS] = sample.acc_seat
+    row[_COL_MEAS + 1] = sample.acc_base
+    row[_COL_MEAS + 2] = sample.rel_disp
+    row[_COL_I_CMD] = current
+    row[_COL_I_ACTUAL] = i_actual
+    for r in range(rec.shape[0]):
+        row[_COL_RECORD + r] = rec[r]
+    row[_COL_EST_X] = est[EST_X]
+    row[_COL_EST_XD] = est[EST_XD]
+    row[_COL_EST_ZD] = est[EST_ZD]
+    row[_COL_EST_QD] = est[EST_QD]
+    plant_step(plant, state.history, k, current, zdd[k], zdd[k + 1], params.plant)
 
 
 @kernel
 def _run(
-    pp: PlantParams,
-    sp: SensorParams,
-    ep: EstimatorParams,
-    cp: ControllerParams,
-    wp: WatchdogParams,
-    z: NDArray[np.float64],
-    zd: NDArray[np.float64],
-    zdd: NDArray[np.float64],
-    noise: NDArray[np.float64],
-    n_rest: int,
-    ideal: bool,
-    plant: NDArray[np.float64],
-    history: NDArray[np.float64],
-    est_state: NDArray[np.float64],
-    ctrl_state: NDArray[np.float64],
-    wd_state: NDArray[np.float64],
-    out: NDArray[np.float64],
+    params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, out: NDArray[np.float64]
 ) -> None:
+    # The daemon's order every tick: sense, control_tick, write, and the plant moves on.
     meas = np.zeros(3)
-    est = np.zeros(ESTIMATE_SIZE)
-    rec = np.zeros(RECORD_SIZE)
-    # Activation: the seat is at rest and the platform still; offsets are measured.
-    for j in range(n_rest):
-        measure(0.0, 0.0, 0.0, noise[j], sp, meas)
-        estimator_calibrate(est_state, meas[0], meas[1], meas[2])
-    estimator_finish_calibration(est_state)
-    n = out.shape[0]
-    for k in range(n):
-        acc_seat = seat_acceleration(plant, history, k, pp)
-        measure(acc_seat, zdd[k], plant[Q], noise[n_rest + k], sp, meas)
-        if ideal:
-            ideal_estimate(plant[Q], plant[QD], z[k], zd[k], acc_seat, zdd[k], est)
-        i_actual = plant[IA]
-        current = control_tick(
-            ep,
-            est_state,
-            cp,
-            ctrl_state,
-            wp,
-            wd_state,
-            True,
-            0.0,
-            ideal,
-            meas[0],
-            meas[1],
-            meas[2],
-            False,
-            False,
-            est,
-            rec,
+    outputs = TickOutputs(np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE))
+    _activate(params, state, inputs, meas)
+    for k in range(out.shape[0]):
+        acc_seat = seat_acceleration(state.plant, state.history, k, params.plant)
+        sample = _sense(params, state, inputs, k, acc_seat, meas)
+        i_actual = state.plant[IA]
+        current = control_tick(params.tick, state.tick, sample, outputs)
+        _record_and_advance(
+            params, state, inputs, k, acc_seat, sample, current, i_actual, outputs, out
         )
-        row = out[k]
-        row[0] = acc_seat
-        row[1] = zdd[k]
-        row[2] = plant[Q]
-        row[3] = plant[QD]
-        row[4] = z[k]
-        row[5] = zd[k]
-        row[6] = meas[0]
-        row[7] = meas[1]
-        row[8] = meas[2]
-        row[9] = current
-        row[10] = i_actual
-        for r in range(rec.shape[0]):
-            row[11 + r] = rec[r]
-        row[11 + RECORD_SIZE] = est[EST_X]
-        row[12 + RECORD_SIZE] = est[EST_XD]
-        row[13 + RECORD_SIZE] = est[EST_ZD]
-        row[14 + RECORD_SIZE] = est[EST_QD]
-        plant_step(plant, history, k, current, zdd[k], zdd[k + 1], pp)
+
+
+@kernel
+def _run_ideal(
+    params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, out: NDArray[np.float64]
+) -> None:
+    # As _run, with the controller handed the true state instead of the estimate.
+    meas = np.zeros(3)
+    outputs = TickOutputs(np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE))
+    _activate(params, state, inputs, meas)
+    plant = state.plant
+    for k in range(out.shape[0]):
+        acc_seat = seat_acceleration(plant, state.history, k, params.plant)
+        sample = _sense(params, state, inputs, k, acc_seat, meas)
+        ideal_estimate(
+            plant[Q],
+            plant[QD],
+            inputs.z[k],
+            inputs.zd[k],
+            acc_seat,
+            inputs.zdd[k],
+            outputs.estimate,
+        )
+        i_actual = plant[IA]
+        current = control_tick_ideal(params.tick, state.tick, sample, outputs)
+        _record_and_advance(
+            params, state, inputs, k, acc_seat, sample, current, i_actual, outputs, out
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,32 +293,26 @@ def simulate_trace(
     cp = controller_params(config)
     n_rest = offset_window_ticks(config.estimator, period_s)
     noise = NoiseStream(noise_seed(config)).draw(n_rest + n)
-    plant = np.zeros(3)
-    history = np.zeros(command_history_size(pp))
-    est_state = new_estimator_state()
     ctrl_state = np.zeros(controller_state_size(cp))
     controller_reset(cp, ctrl_state)
     wd_state = new_watchdog_state()
-    out = np.zeros((n, len(CHANNELS)))
-    _run(
-        pp,
-        sensor_params(config.sensors),
-        estimator_params(config.estimator, period_s),
-        cp,
-        watchdog_params(config.watchdog),
+    tick_params = TickParams(
+        estimator_params(config.estimator, period_s), cp, watchdog_params(config.watchdog)
+    )
+    params = ClosedLoopParams(pp, sensor_params(config.sensors), tick_params, n_rest)
+    state = ClosedLoopState(
+        np.zeros(3),
+        np.zeros(command_history_size(pp)),
+        TickState(new_estimator_state(), ctrl_state, wd_state),
+    )
+    inputs = BaseInputs(
         np.ascontiguousarray(motion.z),
         np.ascontiguousarray(motion.zd),
         np.ascontiguousarray(motion.zdd),
         noise,
-        n_rest,
-        ideal_sensors,
-        plant,
-        history,
-        est_state,
-        ctrl_state,
-        wd_state,
-        out,
     )
+    out = np.zeros((n, len(CHANNELS)))
+    (_run_ideal if ideal_sensors else _run)(params, state, inputs, out)
     return SimulationTrace(
         period_s=period_s,
         data=out,

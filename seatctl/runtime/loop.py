@@ -38,6 +38,7 @@ from seatctl.control.estimator import (
 )
 from seatctl.control.params import RECORD_NAMES, RECORD_SIZE
 from seatctl.errors import ConfigError
+from seatctl.jit import bound_entry
 from seatctl.runtime.clock import Clock, MonotonicClock, VirtualClock
 from seatctl.runtime.log import get_logger
 from seatctl.runtime.metrics_buffer import MetricsBuffer
@@ -45,7 +46,14 @@ from seatctl.runtime.realtime import apply_realtime, frozen_gc
 from seatctl.runtime.scheduler import Scheduler
 from seatctl.runtime.sdnotify import SdNotifier
 from seatctl.runtime.stop_signals import StopFlag, stop_on_signals
-from seatctl.runtime.tick import control_tick, restart_after_stall
+from seatctl.runtime.tick import (
+    TickInputs,
+    TickOutputs,
+    TickParams,
+    TickState,
+    control_tick,
+    restart_after_stall,
+)
 from seatctl.runtime.timing import TimingStats
 from seatctl.runtime.watchdog import (
     is_latched,
@@ -171,6 +179,10 @@ class ControlDaemon:
         self.wd_params = watchdog_params(config.watchdog)
         self.wd_state = new_watchdog_state()
         self.estimate = np.zeros(ESTIMATE_SIZE)
+        # The state and outputs the tick is called with, built once around the arrays
+        # above, which keep their identity for the daemon's life.
+        self.tick_state = TickState(self.est_state, self.controller.state, self.wd_state)
+        self.tick_outputs = TickOutputs(self.estimate, self.controller.record)
         self.timing = TimingStats(period_s)
         self.metrics_buffer = MetricsBuffer()
         self.recorder = recorder
@@ -195,30 +207,20 @@ class ControlDaemon:
     def _warm_up(self) -> None:
         # The first call of a cached kernel loads its machine code (tens of ms); do it on
         # scratch copies now, not on the first tick of the run.
-        cp = self.controller.params
-        control_tick(
-            self.est_params,
-            self.est_state.copy(),
-            cp,
-            self.controller.state.copy(),
-            self.wd_params,
-            self.wd_state.copy(),
-            True,
-            0.0,
-            False,
-            0.0,
-            0.0,
-            0.0,
-            False,
-            False,
-            self.estimate.copy(),
-            self.controller.record.copy(),
+        params = self.tick_params()
+        scratch = TickState(*(vector.copy() for vector in self.tick_state))
+        outputs = TickOutputs(*(vector.copy() for vector in self.tick_outputs))
+        inputs = TickInputs(True, 0.0, 0.0, 0.0, 0.0, False, False)
+        bound_entry(control_tick, params, scratch, inputs, outputs)(
+            params, scratch, inputs, outputs
         )
-        restart_after_stall(
-            cp, self.controller.state.copy(), self.est_state.copy(), self.wd_state.copy()
-        )
+        bound_entry(restart_after_stall, params, scratch)(params, scratch)
         total_trips(self.wd_state)
         is_latched(self.wd_state)
+
+    def tick_params(self) -> TickParams:
+        """The parameters of the tick as they stand (a run binds them at its start)."""
+        return TickParams(self.est_params, self.controller.params, self.wd_params)
 
     # -- lifecycle -------------------------------------------------------------------
     @contextmanager
@@ -360,9 +362,13 @@ class ControlDaemon:
         now_ns = self.clock.now_ns
         perf = time.perf_counter
         timeout = self._read_timeout()
-        ep, est_state = self.est_params, self.est_state
-        cp, ctrl_state = self.controller.params, self.controller.state
-        wp, wd_state = self.wd_params, self.wd_state
+        params, state, outputs = self.tick_params(), self.tick_state, self.tick_outputs
+        # Bound once per run to these very bundles: the dispatcher's per-call type
+        # resolution of the bundles costs several times what the tick computes.
+        at_rest = TickInputs(True, 0.0, 0.0, 0.0, 0.0, False, False)
+        step = bound_entry(control_tick, params, state, at_rest, outputs)
+        restart = bound_entry(restart_after_stall, params, state)
+        wd_state = self.wd_state
         est, rec = self.estimate, self.controller.record
         row = self.row
         recorder = self.recorder
@@ -450,30 +456,26 @@ class ControlDaemon:
             # A loop that keeps computing for longer than a period is late every tick even
             # when the skip-ahead scheduler reports no missed slot on some of them.
             overrun = not stalled and (missed > 0 or last_compute_s > period_s)
-            current = control_tick(
-                ep,
-                est_state,
-                cp,
-                ctrl_state,
-                wp,
-                wd_state,
-                fresh,
-                sample_age_s,
-                False,
-                acc_seat,
-                acc_base,
-                rel_disp,
-                overrun,
-                amplifier_fault,
-                est,
-                rec,
+            current = step(
+                params,
+                state,
+                TickInputs(
+                    fresh,
+                    sample_age_s,
+                    acc_seat,
+                    acc_base,
+                    rel_disp,
+                    overrun,
+                    amplifier_fault,
+                ),
+                outputs,
             )
             if not stalled:
                 # Stopped between the read and here: the command is from an old sample.
                 behind_ns += now_ns() - read_ns
                 stalled = behind_ns > stall_ns
             if stalled:
-                current = restart_after_stall(cp, ctrl_state, est_state, wd_state)
+                current = restart(params, state)
                 sensors.discard_pending()
                 skipped = scheduler.skip_to_now() if clock_paced else 0
                 timing.record_stall(behind_ns * 1e-9)

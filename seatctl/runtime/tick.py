@@ -2,9 +2,17 @@
 
 The daemon calls :func:`control_tick` once per tick from its loop; the simulator's
 whole-run kernel calls the very same function inside its loop. There is no second copy.
+The simulator's ideal-sensor analysis enters through :func:`control_tick_ideal`, which
+runs the same law and watchdog on the true state instead of the estimate.
+
+Every kernel here takes its arguments in one order: parameters, state, inputs, outputs,
+each a bundle (:class:`TickParams`, :class:`TickState`, :class:`TickInputs`,
+:class:`TickOutputs`).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +24,7 @@ from seatctl.jit import kernel
 from seatctl.runtime.watchdog import (
     LAST_COMMAND,
     REASON_STALL,
+    TickInputs,
     WatchdogParams,
     is_latched,
     sample_in_range,
@@ -25,101 +34,151 @@ from seatctl.runtime.watchdog import (
 )
 
 
-@kernel
-def control_tick(
-    ep: EstimatorParams,
-    est_state: NDArray[np.float64],
-    cp: ControllerParams,
-    ctrl_state: NDArray[np.float64],
-    wp: WatchdogParams,
-    wd_state: NDArray[np.float64],
-    fresh: bool,
-    sample_age_s: float,
-    ideal: bool,
-    acc_seat: float,
-    acc_base: float,
-    rel_disp: float,
-    overrun: bool,
-    amplifier_fault: bool,
-    est: NDArray[np.float64],
-    rec: NDArray[np.float64],
-) -> float:
-    """One control tick; returns the current to write to the amplifier [A].
+class TickParams(NamedTuple):
+    """Parameters of the per-tick pipeline, one bundle per stage."""
 
-    Parameters
-    ----------
-    ep, est_state
-        Estimator parameters and state.
-    cp, ctrl_state
-        Controller parameters and state.
-    wp, wd_state
-        Watchdog parameters and state.
-    fresh
-        A new sample arrived (its channels are ``acc_seat``, ``acc_base``, ``rel_disp``).
-    sample_age_s
-        Age of the newest sample [s] on the host's clock, for the watchdog's stale limit
-        (0 in the simulator, where every tick has its sample).
-    ideal
-        ``est`` already holds the true state (simulator analysis only): skip the estimator.
-    overrun, amplifier_fault
-        Passed to the watchdog.
-    est, rec
-        Estimate and controller record, written in place.
-    """
-    if fresh and sample_in_range(wp, acc_seat, acc_base, rel_disp):
-        if not ideal:
-            estimator_step(est_state, acc_seat, acc_base, rel_disp, ep, est)
-        command = controller_step(cp, ctrl_state, est, rec)
+    estimator: EstimatorParams
+    controller: ControllerParams
+    watchdog: WatchdogParams
+
+
+class TickState(NamedTuple):
+    """State vectors of the per-tick pipeline, updated in place."""
+
+    estimator: NDArray[np.float64]
+    controller: NDArray[np.float64]
+    watchdog: NDArray[np.float64]
+
+
+class TickOutputs(NamedTuple):
+    """What a tick writes besides the current: the estimate and the controller record."""
+
+    estimate: NDArray[np.float64]
+    record: NDArray[np.float64]
+
+
+@kernel
+def _law_and_watchdog(
+    params: TickParams, state: TickState, inputs: TickInputs, usable: bool, outputs: TickOutputs
+) -> float:
+    # The part both entries share: the law on ``outputs.estimate``, the watchdog after it.
+    cp, ctrl_state, wd_state = params.controller, state.controller, state.watchdog
+    if usable:
+        command = controller_step(cp, ctrl_state, outputs.estimate, outputs.record)
     else:
         # No usable data: hold the last command until the watchdog declares the data stale
         # (or, for a NaN or implausible sample, trips at once). Such a sample never reaches
         # the estimator: one NaN there would poison every filter state for good.
         command = wd_state[LAST_COMMAND]
     wd_state[LAST_COMMAND] = command if command == command else 0.0
-    current = watchdog_step(
-        wd_state,
-        wp,
-        fresh,
-        sample_age_s,
-        acc_seat,
-        acc_base,
-        rel_disp,
-        command,
-        overrun,
-        amplifier_fault,
-    )
+    current = watchdog_step(params.watchdog, wd_state, inputs, command)
     if is_latched(wd_state):
         controller_output_cut(cp, ctrl_state)
     if watchdog_wants_reset(wd_state):
-        # A non-finite command means a state went bad: start the filters and the law over
-        # (the sensor offsets measured at activation are kept).
+        # A non-finite command means a state went bad: start the law over.
         controller_reset(cp, ctrl_state)
-        if not ideal:
-            estimator_reset(est_state)
     return current
 
 
 @kernel
-def restart_after_stall(
-    cp: ControllerParams,
-    ctrl_state: NDArray[np.float64],
-    est_state: NDArray[np.float64],
-    wd_state: NDArray[np.float64],
+def _usable(params: TickParams, inputs: TickInputs) -> bool:
+    return inputs.fresh and sample_in_range(
+        params.watchdog, inputs.acc_seat, inputs.acc_base, inputs.rel_disp
+    )
+
+
+@kernel
+def control_tick(
+    params: TickParams, state: TickState, inputs: TickInputs, outputs: TickOutputs
 ) -> float:
+    """One control tick: estimator, controller, watchdog; the current to write [A].
+
+    Parameters
+    ----------
+    params
+        Estimator, controller and watchdog parameters.
+    state
+        Their state vectors, updated in place.
+    inputs
+        This tick's sample (channels, freshness, age) and the overrun and amplifier facts
+        (the simulator gives every tick a fresh sample of age 0).
+    outputs
+        The estimate and the controller record, written in place.
+
+    Returns
+    -------
+    float
+        The current that may reach the amplifier [A].
+    """
+    usable = _usable(params, inputs)
+    if usable:
+        estimator_step(
+            params.estimator,
+            state.estimator,
+            inputs.acc_seat,
+            inputs.acc_base,
+            inputs.rel_disp,
+            outputs.estimate,
+        )
+    current = _law_and_watchdog(params, state, inputs, usable, outputs)
+    if watchdog_wants_reset(state.watchdog):
+        # The filters start over with the law (the offsets measured at activation are kept).
+        estimator_reset(state.estimator)
+    return current
+
+
+@kernel
+def control_tick_ideal(
+    params: TickParams, state: TickState, inputs: TickInputs, outputs: TickOutputs
+) -> float:
+    """One tick on the true state (the simulator's ``--ideal-sensors`` analysis only).
+
+    As :func:`control_tick`, but ``outputs.estimate`` already holds the true state
+    (:func:`seatctl.control.estimator.ideal_estimate`) and the estimator is skipped.
+
+    Parameters
+    ----------
+    params
+        Estimator, controller and watchdog parameters.
+    state
+        Their state vectors, updated in place (the estimator's is left alone).
+    inputs
+        This tick's measured sample and facts, judged by the watchdog as in the daemon.
+    outputs
+        The true state as the estimate (read), and the controller record (written).
+
+    Returns
+    -------
+    float
+        The current that may reach the amplifier [A].
+    """
+    return _law_and_watchdog(params, state, inputs, _usable(params, inputs), outputs)
+
+
+@kernel
+def restart_after_stall(params: TickParams, state: TickState) -> float:
     """The loop stalled: latch 0 A (reason ``stall``) and start the law and the filters over.
 
     Whatever the estimator integrated and the law remembered describes a seat of before
     the stall; both restart from rest (the sensor offsets measured at activation are
     kept), and settle on fresh samples while the watchdog waits for its clean run.
 
+    Parameters
+    ----------
+    params
+        The pipeline's parameters.
+    state
+        Its state vectors, updated in place.
+
     Returns
     -------
     float
         0.0, the current to write on this tick [A].
     """
+    wd_state = state.watchdog
     watchdog_trip(wd_state, REASON_STALL)
     wd_state[LAST_COMMAND] = 0.0
-    controller_reset(cp, ctrl_state)
-    controller_output_cut(cp, ctrl_state)
-    estimator_reset(est_state)
+    controller_reset(params.controller, state.controller)
+    controller_output_cut(params.controller, state.controller)
+    estimator_reset(state.estimator)
     return 0.0

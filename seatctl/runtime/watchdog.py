@@ -56,6 +56,25 @@ _COUNTS = _STATE["counts"]
 STATE_SIZE = _STATE.size
 
 
+class TickInputs(NamedTuple):
+    """What one control tick is given: the newest sample and the facts around it.
+
+    Every field is something the watchdog judges; the estimator reads the channels.
+    """
+
+    #: A new sample arrived this tick (the channels below are its values).
+    fresh: bool
+    #: Age of the newest sample on the host's clock [s] (0 for one that just arrived).
+    sample_age_s: float
+    acc_seat: float
+    acc_base: float
+    rel_disp: float
+    #: The scheduler missed at least one slot before this tick.
+    overrun: bool
+    #: The amplifier reported a thermal shutdown or another fault.
+    amplifier_fault: bool
+
+
 class WatchdogParams(NamedTuple):
     """Limits, already capped at the hard current limit."""
 
@@ -131,42 +150,28 @@ def watchdog_trip(state: NDArray[np.float64], reason: int) -> None:
 
 @kernel
 def watchdog_step(
-    state: NDArray[np.float64],
-    p: WatchdogParams,
-    fresh: bool,
-    sample_age_s: float,
-    acc_seat: float,
-    acc_base: float,
-    rel_disp: float,
-    command_a: float,
-    overrun: bool,
-    amplifier_fault: bool,
+    p: WatchdogParams, state: NDArray[np.float64], inputs: TickInputs, command_a: float
 ) -> float:
     """The current that may reach the amplifier this tick [A].
 
     Parameters
     ----------
-    state
-        Watchdog state, updated in place.
     p
         Limits.
-    fresh
-        A new sample arrived this tick (``acc_*``/``rel_disp`` are its values).
-    sample_age_s
-        Age of the newest sample on the host's clock [s] (0 for one that just arrived);
-        at ``p.stale_age_s`` or older the data is stale, whatever ``fresh`` says.
+    state
+        Watchdog state, updated in place.
+    inputs
+        This tick's sample and facts; at ``p.stale_age_s`` or older the data is stale,
+        whatever ``inputs.fresh`` says.
     command_a
         The controller's output (or, without a fresh sample, its last output).
-    overrun
-        The scheduler missed at least one slot before this tick.
-    amplifier_fault
-        The amplifier reported a thermal shutdown or another fault.
 
     Returns
     -------
     float
         Safe current: 0 while latched, else ``command_a`` clamped to [0, I_max].
     """
+    fresh, sample_age_s, overrun = inputs.fresh, inputs.sample_age_s, inputs.overrun
     state[_RESET] = 0.0
     fault = REASON_NONE
     state[_AGE] = sample_age_s
@@ -175,13 +180,13 @@ def watchdog_step(
     else:
         state[_OVERRUNS] = 0.0
 
-    if amplifier_fault:
+    if inputs.amplifier_fault:
         fault = REASON_AMPLIFIER
     elif not sample_age_s < p.stale_age_s:
         fault = REASON_STALE  # a NaN age is stale too
     elif state[_OVERRUNS] >= p.overrun_limit:
         fault = REASON_OVERRUN
-    elif fresh and not sample_in_range(p, acc_seat, acc_base, rel_disp):
+    elif fresh and not sample_in_range(p, inputs.acc_seat, inputs.acc_base, inputs.rel_disp):
         fault = REASON_OUT_OF_RANGE  # also catches NaN samples
     elif not math.isfinite(command_a):
         fault = REASON_NONFINITE

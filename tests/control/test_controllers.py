@@ -12,7 +12,7 @@ from seatctl.control.params import (
     controller_params,
     controller_state_size,
 )
-from seatctl.runtime.tick import control_tick
+from seatctl.runtime.tick import TickInputs, TickOutputs, TickParams, TickState, control_tick
 from seatctl.runtime.watchdog import is_latched, new_watchdog_state, watchdog_params
 from seatctl.simulation import simulate_trace
 
@@ -126,8 +126,10 @@ def test_abcc_forgets_its_held_current_while_the_watchdog_holds_zero() -> None:
     nan = float("nan")
     for tick in range(1, 7):  # no sample for 6 ms: stale at 5 ms
         current = control_tick(
-            ep, es, cp, ctrl, wp, wd, False, tick * 0.001, False, nan, nan, nan, False, False,
-            est, rec,
-        )  # fmt: skip
+            TickParams(ep, cp, wp),
+            TickState(es, ctrl, wd),
+            TickInputs(False, tick * 0.001, nan, nan, nan, False, False),
+            TickOutputs(est, rec),
+        )
     assert is_latched(wd) and current == 0.0
     assert ctrl[HELD_CURRENT] == 0.0

@@ -32,7 +32,12 @@ from drivers.speedgoat_protocol import (
 )
 from hal import HalConfigurationError, HalConnectionError, SampleStatus
 from seatctl.config import load_config
-from seatctl.runtime.watchdog import new_watchdog_state, watchdog_params, watchdog_step
+from seatctl.runtime.watchdog import (
+    TickInputs,
+    new_watchdog_state,
+    watchdog_params,
+    watchdog_step,
+)
 
 N_DATAGRAMS = 12_000
 
@@ -253,15 +258,16 @@ def test_stale_packets_reach_zero_amps_through_the_watchdog_at_their_age() -> No
                           ("127.0.0.1", host_port))  # fmt: skip
             sample = backend.sensors.read(config.runtime.input_timeout_s * 100)
             assert sample is not None
-            out = watchdog_step(state, params, True, 0.0, sample.acc_seat, sample.acc_base,
-                                sample.rel_disp, 1.5, False, False)  # fmt: skip
+            fresh = TickInputs(True, 0.0, sample.acc_seat, sample.acc_base, sample.rel_disp,
+                               False, False)  # fmt: skip
+            out = watchdog_step(params, state, fresh, 1.5)
         assert out == 1.5
         t_last = time.monotonic()
         for _ in range(200):
             sample = backend.sensors.read(0.001)
             age_s = time.monotonic() - t_last
-            out = watchdog_step(state, params, sample is not None, age_s, 0.0, 0.0, 0.0, 1.5,
-                                False, False)  # fmt: skip
+            inputs = TickInputs(sample is not None, age_s, 0.0, 0.0, 0.0, False, False)
+            out = watchdog_step(params, state, inputs, 1.5)
             if out == 0.0:
                 ages.append(age_s)
                 break

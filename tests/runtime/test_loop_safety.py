@@ -18,7 +18,7 @@ from seatctl.control.estimator import (
 )
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import StopFlag, run_daemon
-from seatctl.runtime.tick import control_tick
+from seatctl.runtime.tick import TickInputs, TickOutputs, TickParams, TickState, control_tick
 from seatctl.runtime.watchdog import is_latched, new_watchdog_state, trip_counts, watchdog_params
 
 
@@ -33,9 +33,13 @@ def _pipeline(controller: str = "abcc"):  # type: ignore[no-untyped-def]
 
     def tick(acc_seat: float, acc_base: float, rel_disp: float) -> float:
         return float(
-            control_tick(ep, est_state, ctrl.params, ctrl.state, wp, wd_state, True, 0.0, False,
-                         acc_seat, acc_base, rel_disp, False, False, est, ctrl.record)
-        )  # fmt: skip
+            control_tick(
+                TickParams(ep, ctrl.params, wp),
+                TickState(est_state, ctrl.state, wd_state),
+                TickInputs(True, 0.0, acc_seat, acc_base, rel_disp, False, False),
+                TickOutputs(est, ctrl.record),
+            )
+        )
 
     return tick, est_state, ctrl, wd_state
 

@@ -20,14 +20,18 @@ from drivers.sim import SimBackend
 from hal import AmplifierStatus, Sample, SensorPort
 from seatctl.config import Config, load_config
 from seatctl.control.controller import Controller
-from seatctl.control.estimator import estimator_finish_calibration, new_estimator_state
+from seatctl.control.estimator import (
+    estimator_finish_calibration,
+    estimator_params,
+    new_estimator_state,
+)
 from seatctl.errors import ConfigError
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import RunResult, run_daemon
 from seatctl.runtime.scheduler import Scheduler
-from seatctl.runtime.tick import restart_after_stall
+from seatctl.runtime.tick import TickParams, TickState, restart_after_stall
 from seatctl.runtime.timing import TimingStats
-from seatctl.runtime.watchdog import is_latched, new_watchdog_state, trip_counts
+from seatctl.runtime.watchdog import is_latched, new_watchdog_state, trip_counts, watchdog_params
 
 STALL_NS = 2_000_000_000
 REARM = 20
@@ -222,7 +226,12 @@ def test_restart_after_stall_latches_and_restarts_law_and_filters() -> None:
     estimator_finish_calibration(est_state)
     offsets = est_state.copy()
     wd = new_watchdog_state()
-    assert restart_after_stall(ctrl.params, ctrl.state, est_state, wd) == 0.0
+    params = TickParams(
+        estimator_params(config.estimator, config.runtime.period_s),
+        ctrl.params,
+        watchdog_params(config.watchdog),
+    )
+    assert restart_after_stall(params, TickState(est_state, ctrl.state, wd)) == 0.0
     assert is_latched(wd) and trip_counts(wd)["stall"] == 1
     fresh_ctrl = Controller(config).state
     assert np.array_equal(ctrl.state, fresh_ctrl)

@@ -23,7 +23,7 @@ from seatctl.control.estimator import (
     new_estimator_state,
 )
 from seatctl.control.params import RECORD_SIZE, controller_params, controller_state_size
-from seatctl.runtime.tick import control_tick
+from seatctl.runtime.tick import TickInputs, TickOutputs, TickParams, TickState, control_tick
 from seatctl.runtime.watchdog import (
     WatchdogParams,
     clamp_current,
@@ -92,7 +92,10 @@ def test_watchdog_output_is_finite_and_within_limit(
     state = new_watchdog_state()
     for command, fresh, age_s, acc_seat, acc_base, rel_disp, overrun, fault in ticks:
         current = watchdog_step(
-            state, params, fresh, age_s, acc_seat, acc_base, rel_disp, command, overrun, fault
+            params,
+            state,
+            TickInputs(fresh, age_s, acc_seat, acc_base, rel_disp, overrun, fault),
+            command,
         )
         assert math.isfinite(current)
         assert 0.0 <= current <= _bound(i_max_a)
@@ -138,22 +141,10 @@ def test_control_tick_writes_bounded_current_for_any_samples(
     rec = np.zeros(RECORD_SIZE)
     for fresh, acc_seat, acc_base, rel_disp in samples:
         current = control_tick(
-            ep,
-            est_state,
-            cp,
-            ctrl_state,
-            wp,
-            wd_state,
-            fresh,
-            0.0 if fresh else 0.002,
-            False,
-            acc_seat,
-            acc_base,
-            rel_disp,
-            False,
-            False,
-            est,
-            rec,
+            TickParams(ep, cp, wp),
+            TickState(est_state, ctrl_state, wd_state),
+            TickInputs(fresh, 0.0 if fresh else 0.002, acc_seat, acc_base, rel_disp, False, False),
+            TickOutputs(est, rec),
         )
         assert math.isfinite(current)
         assert 0.0 <= current <= wp.i_max_a
@@ -173,12 +164,10 @@ def _config(controller: str) -> Config:
 def test_nonfinite_command_trips_once_and_rearms_after_clean_run() -> None:
     params = watchdog_params(load_config(None, []).watchdog)
     state = new_watchdog_state()
-    assert watchdog_step(state, params, True, 0.0, 0.0, 0.0, 0.0, math.nan, False, False) == 0.0
+    clean = TickInputs(True, 0.0, 0.0, 0.0, 0.0, False, False)
+    assert watchdog_step(params, state, clean, math.nan) == 0.0
     assert is_latched(state)
-    outputs = [
-        watchdog_step(state, params, True, 0.0, 0.0, 0.0, 0.0, 1.5, False, False)
-        for _ in range(params.rearm_ticks)
-    ]
+    outputs = [watchdog_step(params, state, clean, 1.5) for _ in range(params.rearm_ticks)]
     # Clean ticks 1..19 hold 0 A; the 20th re-arms and lets the command through.
     assert outputs[:-1] == [0.0] * (params.rearm_ticks - 1)
     assert outputs[-1] == 1.5
