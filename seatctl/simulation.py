@@ -39,6 +39,7 @@ from seatctl.control.params import (
 from seatctl.errors import UsageError
 from seatctl.excitation import BaseMotion, make_excitation
 from seatctl.jit import kernel
+from seatctl.layout import declare_layout
 from seatctl.metrics.summary import Metrics, base_metrics, compute_metrics
 from seatctl.model.plant import (
     IA,
@@ -65,41 +66,50 @@ from seatctl.runtime.watchdog import (
     watchdog_params,
 )
 
-#: Channels of a simulation trace, in column order.
-CHANNELS: tuple[str, ...] = (
-    "acc_seat",
-    "acc_base",
-    "rel_disp",
-    "rel_vel",
-    "z",
-    "zd",
-    "acc_seat_meas",
-    "acc_base_meas",
-    "rel_disp_meas",
-    "i_cmd",
-    "i_actual",
-    *RECORD_NAMES,
-    "est_x",
-    "est_xd",
-    "est_zd",
-    "est_qd",
+#: Columns of a simulation trace, one per channel, in column order.
+TRACE = declare_layout(
+    "simulation trace",
+    *(
+        (name, 1)
+        for name in (
+            "acc_seat",
+            "acc_base",
+            "rel_disp",
+            "rel_vel",
+            "z",
+            "zd",
+            "acc_seat_meas",
+            "acc_base_meas",
+            "rel_disp_meas",
+            "i_cmd",
+            "i_actual",
+            *RECORD_NAMES,
+            "est_x",
+            "est_xd",
+            "est_zd",
+            "est_qd",
+        )
+    ),
 )
-_C = {name: i for i, name in enumerate(CHANNELS)}
+#: Channels of a simulation trace, in column order.
+CHANNELS: tuple[str, ...] = TRACE.names()
 # Column numbers as constants the compiled loop can fold in.
-_COL_ACC_SEAT = _C["acc_seat"]
-_COL_ACC_BASE = _C["acc_base"]
-_COL_REL_DISP = _C["rel_disp"]
-_COL_REL_VEL = _C["rel_vel"]
-_COL_Z = _C["z"]
-_COL_ZD = _C["zd"]
-_COL_MEAS = _C["acc_seat_meas"]  # then acc_base_meas, rel_disp_meas
-_COL_I_CMD = _C["i_cmd"]
-_COL_I_ACTUAL = _C["i_actual"]
-_COL_RECORD = _C[RECORD_NAMES[0]]
-_COL_EST_X = _C["est_x"]
-_COL_EST_XD = _C["est_xd"]
-_COL_EST_ZD = _C["est_zd"]
-_COL_EST_QD = _C["est_qd"]
+_COL_ACC_SEAT = TRACE["acc_seat"]
+_COL_ACC_BASE = TRACE["acc_base"]
+_COL_REL_DISP = TRACE["rel_disp"]
+_COL_REL_VEL = TRACE["rel_vel"]
+_COL_Z = TRACE["z"]
+_COL_ZD = TRACE["zd"]
+_COL_ACC_SEAT_MEAS = TRACE["acc_seat_meas"]
+_COL_ACC_BASE_MEAS = TRACE["acc_base_meas"]
+_COL_REL_DISP_MEAS = TRACE["rel_disp_meas"]
+_COL_I_CMD = TRACE["i_cmd"]
+_COL_I_ACTUAL = TRACE["i_actual"]
+_COL_RECORD = TRACE[RECORD_NAMES[0]]
+_COL_EST_X = TRACE["est_x"]
+_COL_EST_XD = TRACE["est_xd"]
+_COL_EST_ZD = TRACE["est_zd"]
+_COL_EST_QD = TRACE["est_qd"]
 
 
 class ClosedLoopParams(NamedTuple):
@@ -184,9 +194,9 @@ def _record_and_advance(
     row[_COL_REL_VEL] = plant[QD]
     row[_COL_Z] = inputs.z[k]
     row[_COL_ZD] = inputs.zd[k]
-    row[_COL_MEAS] = sample.acc_seat
-    row[_COL_MEAS + 1] = sample.acc_base
-    row[_COL_MEAS + 2] = sample.rel_disp
+    row[_COL_ACC_SEAT_MEAS] = sample.acc_seat
+    row[_COL_ACC_BASE_MEAS] = sample.acc_base
+    row[_COL_REL_DISP_MEAS] = sample.rel_disp
     row[_COL_I_CMD] = current
     row[_COL_I_ACTUAL] = i_actual
     for r in range(rec.shape[0]):
@@ -258,7 +268,7 @@ class SimulationTrace:
 
     def channel(self, name: str) -> NDArray[np.float64]:
         """One channel as a 1-D array view."""
-        return np.asarray(self.data[:, _C[name]], dtype=np.float64)
+        return np.asarray(self.data[:, TRACE[name]], dtype=np.float64)
 
     @property
     def t(self) -> NDArray[np.float64]:
@@ -311,7 +321,7 @@ def simulate_trace(
         np.ascontiguousarray(motion.zdd),
         noise,
     )
-    out = np.zeros((n, len(CHANNELS)))
+    out = np.zeros((n, TRACE.size))
     (_run_ideal if ideal_sensors else _run)(params, state, inputs, out)
     return SimulationTrace(
         period_s=period_s,
