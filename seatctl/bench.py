@@ -3,7 +3,8 @@
 - plant: the passive seat (0 A) on EM3, as a multiple of real time;
 - closed loop: ABC-C with estimator and watchdog on EM3, as a multiple of real time;
 - controller tick: one :func:`~seatctl.runtime.tick.control_tick` call from Python, the
-  way the daemon makes it (median and p99 of per-call times).
+  way the daemon makes it, through the compiled entry bound to its bundles
+  (:func:`seatctl.jit.bound_entry`; median and p99 of per-call times).
 """
 
 from __future__ import annotations

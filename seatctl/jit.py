@@ -115,3 +115,12 @@ def bound_entry(func: F, *args: Any) -> F:
         return func
     signature = tuple(numba.typeof(arg) for arg in args)
     return cast(F, compile_for(signature))
+
+
+def inlined_kernel(func: F) -> F:
+    """As :func:`kernel`, but inlined into every kernel that calls it (numba IR level).
+
+    For a small helper that takes several bundles: left as a call, it receives every field
+    of every bundle as an argument, which on the per-tick path costs more than its body.
+    """
+    return cast(F, numba.njit(cache=True, nogil=True, inline="always")(func))

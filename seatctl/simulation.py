@@ -38,7 +38,7 @@ from seatctl.control.params import (
 )
 from seatctl.errors import UsageError
 from seatctl.excitation import BaseMotion, make_excitation
-from seatctl.jit import kernel
+from seatctl.jit import inlined_kernel, kernel
 from seatctl.layout import declare_layout
 from seatctl.metrics.summary import Metrics, base_metrics, compute_metrics
 from seatctl.model.plant import (
@@ -140,60 +140,47 @@ class BaseInputs(NamedTuple):
     noise: NDArray[np.float64]
 
 
+# The entries unpack their bundles once and hand the helpers only the fields they use:
+# a bundle passed on whole costs a copy of every field at each call the compiler keeps;
+# the per-tick helper is inlined (the loop measurably slowed as a call).
+
+
 @kernel
 def _activate(
-    params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, meas: NDArray[np.float64]
+    sp: SensorParams,
+    rest_ticks: int,
+    est_state: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    meas: NDArray[np.float64],
 ) -> None:
     # The seat is at rest and the platform still; offsets are measured.
-    for j in range(params.rest_ticks):
-        measure(0.0, 0.0, 0.0, inputs.noise[j], params.sensors, meas)
-        estimator_calibrate(state.tick.estimator, meas[0], meas[1], meas[2])
-    estimator_finish_calibration(state.tick.estimator)
+    for j in range(rest_ticks):
+        measure(0.0, 0.0, 0.0, noise[j], sp, meas)
+        estimator_calibrate(est_state, meas[0], meas[1], meas[2])
+    estimator_finish_calibration(est_state)
 
 
-@kernel
-def _sense(
-    params: ClosedLoopParams,
-    state: ClosedLoopState,
-    inputs: BaseInputs,
-    k: int,
+@inlined_kernel
+def _write_row(
+    row: NDArray[np.float64],
     acc_seat: float,
-    meas: NDArray[np.float64],
-) -> TickInputs:
-    # Tick k's sample as the sim backend delivers it: fresh, no age, no overrun.
-    measure(
-        acc_seat,
-        inputs.zdd[k],
-        state.plant[Q],
-        inputs.noise[params.rest_ticks + k],
-        params.sensors,
-        meas,
-    )
-    return TickInputs(True, 0.0, meas[0], meas[1], meas[2], False, False)
-
-
-@kernel
-def _record_and_advance(
-    params: ClosedLoopParams,
-    state: ClosedLoopState,
-    inputs: BaseInputs,
-    k: int,
-    acc_seat: float,
+    acc_base: float,
+    plant: NDArray[np.float64],
+    z: float,
+    zd: float,
     sample: TickInputs,
     current: float,
     i_actual: float,
-    outputs: TickOutputs,
-    out: NDArray[np.float64],
+    est: NDArray[np.float64],
+    rec: NDArray[np.float64],
 ) -> None:
-    # One row of the trace (column order of CHANNELS), then the plant's step on the command.
-    plant, zdd, est, rec = state.plant, inputs.zdd, outputs.estimate, outputs.record
-    row = out[k]
+    # One row of the trace, in the column order of TRACE.
     row[_COL_ACC_SEAT] = acc_seat
-    row[_COL_ACC_BASE] = zdd[k]
+    row[_COL_ACC_BASE] = acc_base
     row[_COL_REL_DISP] = plant[Q]
     row[_COL_REL_VEL] = plant[QD]
-    row[_COL_Z] = inputs.z[k]
-    row[_COL_ZD] = inputs.zd[k]
+    row[_COL_Z] = z
+    row[_COL_ZD] = zd
     row[_COL_ACC_SEAT_MEAS] = sample.acc_seat
     row[_COL_ACC_BASE_MEAS] = sample.acc_base
     row[_COL_REL_DISP_MEAS] = sample.rel_disp
@@ -205,25 +192,30 @@ def _record_and_advance(
     row[_COL_EST_XD] = est[EST_XD]
     row[_COL_EST_ZD] = est[EST_ZD]
     row[_COL_EST_QD] = est[EST_QD]
-    plant_step(plant, state.history, k, current, zdd[k], zdd[k + 1], params.plant)
 
 
 @kernel
 def _run(
     params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, out: NDArray[np.float64]
 ) -> None:
-    # The daemon's order every tick: sense, control_tick, write, and the plant moves on.
+    # The daemon's order every tick: the sim backend's sample (fresh, no age, no overrun),
+    # control_tick, the write, and the plant moves on.
+    pp, sp, tp, rest_ticks = params
+    plant, history, ts = state
+    z, zd, zdd, noise = inputs
     meas = np.zeros(3)
-    outputs = TickOutputs(np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE))
-    _activate(params, state, inputs, meas)
+    est, rec = np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE)
+    outputs = TickOutputs(est, rec)
+    _activate(sp, rest_ticks, ts.estimator, noise, meas)
     for k in range(out.shape[0]):
-        acc_seat = seat_acceleration(state.plant, state.history, k, params.plant)
-        sample = _sense(params, state, inputs, k, acc_seat, meas)
-        i_actual = state.plant[IA]
-        current = control_tick(params.tick, state.tick, sample, outputs)
-        _record_and_advance(
-            params, state, inputs, k, acc_seat, sample, current, i_actual, outputs, out
-        )
+        acc_seat = seat_acceleration(plant, history, k, pp)
+        measure(acc_seat, zdd[k], plant[Q], noise[rest_ticks + k], sp, meas)
+        sample = TickInputs(True, 0.0, meas[0], meas[1], meas[2], False, False)
+        i_actual = plant[IA]
+        current = control_tick(tp, ts, sample, outputs)
+        row = out[k]
+        _write_row(row, acc_seat, zdd[k], plant, z[k], zd[k], sample, current, i_actual, est, rec)
+        plant_step(plant, history, k, current, zdd[k], zdd[k + 1], pp)
 
 
 @kernel
@@ -231,27 +223,23 @@ def _run_ideal(
     params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, out: NDArray[np.float64]
 ) -> None:
     # As _run, with the controller handed the true state instead of the estimate.
+    pp, sp, tp, rest_ticks = params
+    plant, history, ts = state
+    z, zd, zdd, noise = inputs
     meas = np.zeros(3)
-    outputs = TickOutputs(np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE))
-    _activate(params, state, inputs, meas)
-    plant = state.plant
+    est, rec = np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE)
+    outputs = TickOutputs(est, rec)
+    _activate(sp, rest_ticks, ts.estimator, noise, meas)
     for k in range(out.shape[0]):
-        acc_seat = seat_acceleration(plant, state.history, k, params.plant)
-        sample = _sense(params, state, inputs, k, acc_seat, meas)
-        ideal_estimate(
-            plant[Q],
-            plant[QD],
-            inputs.z[k],
-            inputs.zd[k],
-            acc_seat,
-            inputs.zdd[k],
-            outputs.estimate,
-        )
+        acc_seat = seat_acceleration(plant, history, k, pp)
+        measure(acc_seat, zdd[k], plant[Q], noise[rest_ticks + k], sp, meas)
+        sample = TickInputs(True, 0.0, meas[0], meas[1], meas[2], False, False)
+        ideal_estimate(plant[Q], plant[QD], z[k], zd[k], acc_seat, zdd[k], est)
         i_actual = plant[IA]
-        current = control_tick_ideal(params.tick, state.tick, sample, outputs)
-        _record_and_advance(
-            params, state, inputs, k, acc_seat, sample, current, i_actual, outputs, out
-        )
+        current = control_tick_ideal(tp, ts, sample, outputs)
+        row = out[k]
+        _write_row(row, acc_seat, zdd[k], plant, z[k], zd[k], sample, current, i_actual, est, rec)
+        plant_step(plant, history, k, current, zdd[k], zdd[k + 1], pp)
 
 
 @dataclass(frozen=True, slots=True)

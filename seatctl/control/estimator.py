@@ -164,7 +164,7 @@ def new_estimator_state() -> NDArray[np.float64]:
 
 @kernel
 def _biquad(
-    x: float, b: NDArray[np.float64], a: NDArray[np.float64], state: NDArray[np.float64], at: int
+    b: NDArray[np.float64], a: NDArray[np.float64], state: NDArray[np.float64], at: int, x: float
 ) -> float:
     # Direct form II transposed; a[0] is 1 after the bilinear transform.
     y = b[0] * x + state[at]
@@ -236,9 +236,11 @@ def estimator_step(
     a_base = acc_base - state[_OFF_BASE]
     q_meas = rel_disp - state[_OFF_RD]
 
-    v_seat = _biquad(_biquad(a_seat, p.g_b, p.g_a, state, _G_SEAT), p.h_b, p.h_a, state, _H_SEAT_V)
-    x_seat = _biquad(v_seat, p.h_b, p.h_a, state, _H_SEAT_X)
-    v_base = _biquad(_biquad(a_base, p.g_b, p.g_a, state, _G_BASE), p.h_b, p.h_a, state, _H_BASE_V)
+    g_seat = _biquad(p.g_b, p.g_a, state, _G_SEAT, a_seat)
+    v_seat = _biquad(p.h_b, p.h_a, state, _H_SEAT_V, g_seat)
+    x_seat = _biquad(p.h_b, p.h_a, state, _H_SEAT_X, v_seat)
+    g_base = _biquad(p.g_b, p.g_a, state, _G_BASE, a_base)
+    v_base = _biquad(p.h_b, p.h_a, state, _H_BASE_V, g_base)
 
     # Bilinear observer update uses the mean of the previous and the current input.
     u0 = q_meas + state[_U_PREV]

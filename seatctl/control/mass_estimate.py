@@ -119,7 +119,7 @@ def biquad(
 
 @kernel
 def biquad_step(
-    x: float, c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int
+    c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int, x: float
 ) -> float:
     """One sample through the biquad ``c[k:k + 5]`` (direct form II transposed, two states
     at ``at``)."""
@@ -253,20 +253,10 @@ def mass_estimate_step(
     state[at + I_MODEL] = i_model
 
     force = suspension_force(q, qd, i_model, model)
-    force_f = biquad_step(
-        biquad_step(force, c, k + C_HIGH_PASS, state, at + BP_FORCE),
-        c,
-        k + C_LOW_PASS,
-        state,
-        at + BP_FORCE + 2,
-    )
-    acc_f = biquad_step(
-        biquad_step(acc_seat, c, k + C_HIGH_PASS, state, at + BP_ACC),
-        c,
-        k + C_LOW_PASS,
-        state,
-        at + BP_ACC + 2,
-    )
+    force_hp = biquad_step(c, k + C_HIGH_PASS, state, at + BP_FORCE, force)
+    force_f = biquad_step(c, k + C_LOW_PASS, state, at + BP_FORCE + 2, force_hp)
+    acc_hp = biquad_step(c, k + C_HIGH_PASS, state, at + BP_ACC, acc_seat)
+    acc_f = biquad_step(c, k + C_LOW_PASS, state, at + BP_ACC + 2, acc_hp)
     if state[at + SETTLE] < c[k + C_SETTLE_TICKS]:
         state[at + SETTLE] += 1.0
         return state[at + M_HAT]

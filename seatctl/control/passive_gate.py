@@ -137,11 +137,11 @@ def passive_gate_reset(state: NDArray[np.float64], at: int) -> None:
 
 @kernel
 def _weighted(
-    x: float, c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int
+    c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int, x: float
 ) -> float:
-    x = biquad_step(x, c, k + C_HIGH_PASS, state, at)
-    x = biquad_step(x, c, k + C_TRANSITION, state, at + 2)
-    return biquad_step(x, c, k + C_STEP, state, at + 4)
+    x = biquad_step(c, k + C_HIGH_PASS, state, at, x)
+    x = biquad_step(c, k + C_TRANSITION, state, at + 2, x)
+    return biquad_step(c, k + C_STEP, state, at + 4, x)
 
 
 @kernel
@@ -182,8 +182,8 @@ def passive_gate_step(
         return 1.0
     state[at + Q_FREE] = q
     state[at + QD_FREE] = qd
-    w_free = _weighted(acc_free, c, k, state, at + W_FREE)
-    w_base = _weighted(acc_base, c, k, state, at + W_BASE)
+    w_free = _weighted(c, k, state, at + W_FREE, acc_free)
+    w_base = _weighted(c, k, state, at + W_BASE, acc_base)
     count = state[at + COUNT] + 1.0
     state[at + COUNT] = count
     # The plain mean until a window has passed, then a running one (both unbiased).

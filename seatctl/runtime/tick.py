@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from seatctl.control.controller import controller_output_cut, controller_reset, controller_step
 from seatctl.control.estimator import EstimatorParams, estimator_reset, estimator_step
 from seatctl.control.params import ControllerParams
-from seatctl.jit import kernel
+from seatctl.jit import inlined_kernel, kernel
 from seatctl.runtime.watchdog import (
     LAST_COMMAND,
     REASON_STALL,
@@ -57,21 +57,29 @@ class TickOutputs(NamedTuple):
     record: NDArray[np.float64]
 
 
-@kernel
+# The entries unpack their bundles once and hand the helpers only the fields they use: a
+# bundle passed on whole costs a copy of every field at each call the compiler keeps. The
+# shared helpers are inlined; as calls they slowed the simulator's loop by about 5 %.
+
+
+@inlined_kernel
 def _law_and_watchdog(
-    params: TickParams, state: TickState, inputs: TickInputs, usable: bool, outputs: TickOutputs
+    cp: ControllerParams,
+    wp: WatchdogParams,
+    ctrl_state: NDArray[np.float64],
+    wd_state: NDArray[np.float64],
+    inputs: TickInputs,
+    usable: bool,
+    est: NDArray[np.float64],
+    rec: NDArray[np.float64],
 ) -> float:
-    # The part both entries share: the law on ``outputs.estimate``, the watchdog after it.
-    cp, ctrl_state, wd_state = params.controller, state.controller, state.watchdog
-    if usable:
-        command = controller_step(cp, ctrl_state, outputs.estimate, outputs.record)
-    else:
-        # No usable data: hold the last command until the watchdog declares the data stale
-        # (or, for a NaN or implausible sample, trips at once). Such a sample never reaches
-        # the estimator: one NaN there would poison every filter state for good.
-        command = wd_state[LAST_COMMAND]
+    # The part both entries share: the law on the estimate, the watchdog after it.
+    # No usable data: hold the last command until the watchdog declares the data stale (or,
+    # for a NaN or implausible sample, trips at once). Such a sample never reaches the
+    # estimator: one NaN there would poison every filter state for good.
+    command = controller_step(cp, ctrl_state, est, rec) if usable else wd_state[LAST_COMMAND]
     wd_state[LAST_COMMAND] = command if command == command else 0.0
-    current = watchdog_step(params.watchdog, wd_state, inputs, command)
+    current = watchdog_step(wp, wd_state, inputs, command)
     if is_latched(wd_state):
         controller_output_cut(cp, ctrl_state)
     if watchdog_wants_reset(wd_state):
@@ -80,11 +88,9 @@ def _law_and_watchdog(
     return current
 
 
-@kernel
-def _usable(params: TickParams, inputs: TickInputs) -> bool:
-    return inputs.fresh and sample_in_range(
-        params.watchdog, inputs.acc_seat, inputs.acc_base, inputs.rel_disp
-    )
+@inlined_kernel
+def _usable(wp: WatchdogParams, inputs: TickInputs) -> bool:
+    return inputs.fresh and sample_in_range(wp, inputs.acc_seat, inputs.acc_base, inputs.rel_disp)
 
 
 @kernel
@@ -110,20 +116,16 @@ def control_tick(
     float
         The current that may reach the amplifier [A].
     """
-    usable = _usable(params, inputs)
+    ep, cp, wp = params
+    est_state, ctrl_state, wd_state = state
+    est, rec = outputs
+    usable = _usable(wp, inputs)
     if usable:
-        estimator_step(
-            params.estimator,
-            state.estimator,
-            inputs.acc_seat,
-            inputs.acc_base,
-            inputs.rel_disp,
-            outputs.estimate,
-        )
-    current = _law_and_watchdog(params, state, inputs, usable, outputs)
-    if watchdog_wants_reset(state.watchdog):
+        estimator_step(ep, est_state, inputs.acc_seat, inputs.acc_base, inputs.rel_disp, est)
+    current = _law_and_watchdog(cp, wp, ctrl_state, wd_state, inputs, usable, est, rec)
+    if watchdog_wants_reset(wd_state):
         # The filters start over with the law (the offsets measured at activation are kept).
-        estimator_reset(state.estimator)
+        estimator_reset(est_state)
     return current
 
 
@@ -152,7 +154,11 @@ def control_tick_ideal(
     float
         The current that may reach the amplifier [A].
     """
-    return _law_and_watchdog(params, state, inputs, _usable(params, inputs), outputs)
+    _, cp, wp = params
+    _, ctrl_state, wd_state = state
+    est, rec = outputs
+    usable = _usable(wp, inputs)
+    return _law_and_watchdog(cp, wp, ctrl_state, wd_state, inputs, usable, est, rec)
 
 
 @kernel
