@@ -10,6 +10,7 @@ numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,7 +25,6 @@ from seatctl.kernels.control.estimator import (
     EST_XD,
     EST_ZD,
     ESTIMATE_SIZE,
-    EstimatorParams,
     estimator_calibrate,
     estimator_finish_calibration,
     estimator_params,
@@ -35,11 +35,11 @@ from seatctl.kernels.control.estimator import (
 from seatctl.kernels.control.params import (
     RECORD_NAMES,
     RECORD_SIZE,
-    ControllerParams,
     controller_params,
     controller_state_size,
 )
-from seatctl.kernels.jit import kernel
+from seatctl.kernels.jit import inlined_kernel, kernel
+from seatctl.kernels.layout import declare_layout
 from seatctl.kernels.model.plant import (
     IA,
     QD,
@@ -57,109 +57,194 @@ from seatctl.kernels.model.sensors import (
     noise_seed,
     sensor_params,
 )
-from seatctl.kernels.tick import control_tick
+from seatctl.kernels.tick import (
+    TickInputs,
+    TickOutputs,
+    TickParams,
+    TickState,
+    control_tick,
+    control_tick_ideal,
+)
 from seatctl.kernels.watchdog import (
-    WatchdogParams,
     new_watchdog_state,
     trip_counts,
     watchdog_params,
 )
 from seatctl.metrics.summary import Metrics, base_metrics, compute_metrics
 
-#: Channels of a simulation trace, in column order.
-CHANNELS: tuple[str, ...] = (
-    "acc_seat",
-    "acc_base",
-    "rel_disp",
-    "rel_vel",
-    "z",
-    "zd",
-    "acc_seat_meas",
-    "acc_base_meas",
-    "rel_disp_meas",
-    "i_cmd",
-    "i_actual",
-    *RECORD_NAMES,
-    "est_x",
-    "est_xd",
-    "est_zd",
-    "est_qd",
+#: Columns of a simulation trace, one per channel, in column order.
+TRACE = declare_layout(
+    "simulation trace",
+    *(
+        (name, 1)
+        for name in (
+            "acc_seat",
+            "acc_base",
+            "rel_disp",
+            "rel_vel",
+            "z",
+            "zd",
+            "acc_seat_meas",
+            "acc_base_meas",
+            "rel_disp_meas",
+            "i_cmd",
+            "i_actual",
+            *RECORD_NAMES,
+            "est_x",
+            "est_xd",
+            "est_zd",
+            "est_qd",
+        )
+    ),
 )
-_C = {name: i for i, name in enumerate(CHANNELS)}
-_REC0 = _C[RECORD_NAMES[0]]
+#: Channels of a simulation trace, in column order.
+CHANNELS: tuple[str, ...] = TRACE.names()
+# Column numbers as constants the compiled loop can fold in.
+_COL_ACC_SEAT = TRACE["acc_seat"]
+_COL_ACC_BASE = TRACE["acc_base"]
+_COL_REL_DISP = TRACE["rel_disp"]
+_COL_REL_VEL = TRACE["rel_vel"]
+_COL_Z = TRACE["z"]
+_COL_ZD = TRACE["zd"]
+_COL_ACC_SEAT_MEAS = TRACE["acc_seat_meas"]
+_COL_ACC_BASE_MEAS = TRACE["acc_base_meas"]
+_COL_REL_DISP_MEAS = TRACE["rel_disp_meas"]
+_COL_I_CMD = TRACE["i_cmd"]
+_COL_I_ACTUAL = TRACE["i_actual"]
+_COL_RECORD = TRACE[RECORD_NAMES[0]]
+_COL_EST_X = TRACE["est_x"]
+_COL_EST_XD = TRACE["est_xd"]
+_COL_EST_ZD = TRACE["est_zd"]
+_COL_EST_QD = TRACE["est_qd"]
+
+
+class ClosedLoopParams(NamedTuple):
+    """Parameters of a whole simulated run: plant, sensors, the daemon's tick, activation."""
+
+    plant: PlantParams
+    sensors: SensorParams
+    tick: TickParams
+    #: Ticks of the at-rest activation window (sensor offsets measured).
+    rest_ticks: int
+
+
+class ClosedLoopState(NamedTuple):
+    """State of a simulated run: the plant, its command history and the tick's vectors."""
+
+    plant: NDArray[np.float64]
+    history: NDArray[np.float64]
+    tick: TickState
+
+
+class BaseInputs(NamedTuple):
+    """What drives a run: base displacement, velocity, acceleration per tick (one sample
+    more than ticks), and the sensor noise (activation window first)."""
+
+    z: NDArray[np.float64]
+    zd: NDArray[np.float64]
+    zdd: NDArray[np.float64]
+    noise: NDArray[np.float64]
+
+
+# The entries unpack their bundles once and hand the helpers only the fields they use:
+# a bundle passed on whole costs a copy of every field at each call the compiler keeps;
+# the per-tick helper is inlined (the loop measurably slowed as a call).
+
+
+@kernel
+def _activate(
+    sp: SensorParams,
+    rest_ticks: int,
+    est_state: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    meas: NDArray[np.float64],
+) -> None:
+    # The seat is at rest and the platform still; offsets are measured.
+    for j in range(rest_ticks):
+        measure(0.0, 0.0, 0.0, noise[j], sp, meas)
+        estimator_calibrate(est_state, meas[0], meas[1], meas[2])
+    estimator_finish_calibration(est_state)
+
+
+@inlined_kernel
+def _write_row(
+    row: NDArray[np.float64],
+    acc_seat: float,
+    acc_base: float,
+    plant: NDArray[np.float64],
+    z: float,
+    zd: float,
+    sample: TickInputs,
+    current: float,
+    i_actual: float,
+    est: NDArray[np.float64],
+    rec: NDArray[np.float64],
+) -> None:
+    # One row of the trace, in the column order of TRACE.
+    row[_COL_ACC_SEAT] = acc_seat
+    row[_COL_ACC_BASE] = acc_base
+    row[_COL_REL_DISP] = plant[Q]
+    row[_COL_REL_VEL] = plant[QD]
+    row[_COL_Z] = z
+    row[_COL_ZD] = zd
+    row[_COL_ACC_SEAT_MEAS] = sample.acc_seat
+    row[_COL_ACC_BASE_MEAS] = sample.acc_base
+    row[_COL_REL_DISP_MEAS] = sample.rel_disp
+    row[_COL_I_CMD] = current
+    row[_COL_I_ACTUAL] = i_actual
+    for r in range(rec.shape[0]):
+        row[_COL_RECORD + r] = rec[r]
+    row[_COL_EST_X] = est[EST_X]
+    row[_COL_EST_XD] = est[EST_XD]
+    row[_COL_EST_ZD] = est[EST_ZD]
+    row[_COL_EST_QD] = est[EST_QD]
 
 
 @kernel
 def _run(
-    pp: PlantParams,
-    sp: SensorParams,
-    ep: EstimatorParams,
-    cp: ControllerParams,
-    wp: WatchdogParams,
-    z: NDArray[np.float64],
-    zd: NDArray[np.float64],
-    zdd: NDArray[np.float64],
-    noise: NDArray[np.float64],
-    n_rest: int,
-    ideal: bool,
-    plant: NDArray[np.float64],
-    history: NDArray[np.float64],
-    est_state: NDArray[np.float64],
-    ctrl_state: NDArray[np.float64],
-    wd_state: NDArray[np.float64],
-    out: NDArray[np.float64],
+    params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, out: NDArray[np.float64]
 ) -> None:
+    # The daemon's order every tick: the sim backend's sample (fresh, no age, no overrun),
+    # control_tick, the write, and the plant moves on.
+    pp, sp, tp, rest_ticks = params
+    plant, history, ts = state
+    z, zd, zdd, noise = inputs
     meas = np.zeros(3)
-    est = np.zeros(ESTIMATE_SIZE)
-    rec = np.zeros(RECORD_SIZE)
-    # Activation: the seat is at rest and the platform still; offsets are measured.
-    for j in range(n_rest):
-        measure(0.0, 0.0, 0.0, noise[j], sp, meas)
-        estimator_calibrate(est_state, meas[0], meas[1], meas[2])
-    estimator_finish_calibration(est_state)
-    n = out.shape[0]
-    for k in range(n):
+    est, rec = np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE)
+    outputs = TickOutputs(est, rec)
+    _activate(sp, rest_ticks, ts.estimator, noise, meas)
+    for k in range(out.shape[0]):
         acc_seat = seat_acceleration(plant, history, k, pp)
-        measure(acc_seat, zdd[k], plant[Q], noise[n_rest + k], sp, meas)
-        if ideal:
-            ideal_estimate(plant[Q], plant[QD], z[k], zd[k], acc_seat, zdd[k], est)
+        measure(acc_seat, zdd[k], plant[Q], noise[rest_ticks + k], sp, meas)
+        sample = TickInputs(True, 0.0, meas[0], meas[1], meas[2], False, False)
         i_actual = plant[IA]
-        current = control_tick(
-            ep,
-            est_state,
-            cp,
-            ctrl_state,
-            wp,
-            wd_state,
-            True,
-            0.0,
-            ideal,
-            meas[0],
-            meas[1],
-            meas[2],
-            False,
-            False,
-            est,
-            rec,
-        )
+        current = control_tick(tp, ts, sample, outputs)
         row = out[k]
-        row[0] = acc_seat
-        row[1] = zdd[k]
-        row[2] = plant[Q]
-        row[3] = plant[QD]
-        row[4] = z[k]
-        row[5] = zd[k]
-        row[6] = meas[0]
-        row[7] = meas[1]
-        row[8] = meas[2]
-        row[9] = current
-        row[10] = i_actual
-        for r in range(rec.shape[0]):
-            row[11 + r] = rec[r]
-        row[11 + RECORD_SIZE] = est[EST_X]
-        row[12 + RECORD_SIZE] = est[EST_XD]
-        row[13 + RECORD_SIZE] = est[EST_ZD]
-        row[14 + RECORD_SIZE] = est[EST_QD]
+        _write_row(row, acc_seat, zdd[k], plant, z[k], zd[k], sample, current, i_actual, est, rec)
+        plant_step(plant, history, k, current, zdd[k], zdd[k + 1], pp)
+
+
+@kernel
+def _run_ideal(
+    params: ClosedLoopParams, state: ClosedLoopState, inputs: BaseInputs, out: NDArray[np.float64]
+) -> None:
+    # As _run, with the controller handed the true state instead of the estimate.
+    pp, sp, tp, rest_ticks = params
+    plant, history, ts = state
+    z, zd, zdd, noise = inputs
+    meas = np.zeros(3)
+    est, rec = np.zeros(ESTIMATE_SIZE), np.zeros(RECORD_SIZE)
+    outputs = TickOutputs(est, rec)
+    _activate(sp, rest_ticks, ts.estimator, noise, meas)
+    for k in range(out.shape[0]):
+        acc_seat = seat_acceleration(plant, history, k, pp)
+        measure(acc_seat, zdd[k], plant[Q], noise[rest_ticks + k], sp, meas)
+        sample = TickInputs(True, 0.0, meas[0], meas[1], meas[2], False, False)
+        ideal_estimate(plant[Q], plant[QD], z[k], zd[k], acc_seat, zdd[k], est)
+        i_actual = plant[IA]
+        current = control_tick_ideal(tp, ts, sample, outputs)
+        row = out[k]
+        _write_row(row, acc_seat, zdd[k], plant, z[k], zd[k], sample, current, i_actual, est, rec)
         plant_step(plant, history, k, current, zdd[k], zdd[k + 1], pp)
 
 
@@ -177,7 +262,7 @@ class SimulationTrace:
 
     def channel(self, name: str) -> NDArray[np.float64]:
         """One channel as a 1-D array view."""
-        return np.asarray(self.data[:, _C[name]], dtype=np.float64)
+        return np.asarray(self.data[:, TRACE[name]], dtype=np.float64)
 
     @property
     def t(self) -> NDArray[np.float64]:
@@ -212,32 +297,26 @@ def simulate_trace(
     cp = controller_params(config)
     n_rest = offset_window_ticks(config.estimator, period_s)
     noise = NoiseStream(noise_seed(config)).draw(n_rest + n)
-    plant = np.zeros(3)
-    history = np.zeros(command_history_size(pp))
-    est_state = new_estimator_state()
     ctrl_state = np.zeros(controller_state_size(cp))
     controller_reset(cp, ctrl_state)
     wd_state = new_watchdog_state()
-    out = np.zeros((n, len(CHANNELS)))
-    _run(
-        pp,
-        sensor_params(config.sensors),
-        estimator_params(config.estimator, period_s),
-        cp,
-        watchdog_params(config.watchdog),
+    tick_params = TickParams(
+        estimator_params(config.estimator, period_s), cp, watchdog_params(config.watchdog)
+    )
+    params = ClosedLoopParams(pp, sensor_params(config.sensors), tick_params, n_rest)
+    state = ClosedLoopState(
+        np.zeros(3),
+        np.zeros(command_history_size(pp)),
+        TickState(new_estimator_state(), ctrl_state, wd_state),
+    )
+    inputs = BaseInputs(
         np.ascontiguousarray(motion.z),
         np.ascontiguousarray(motion.zd),
         np.ascontiguousarray(motion.zdd),
         noise,
-        n_rest,
-        ideal_sensors,
-        plant,
-        history,
-        est_state,
-        ctrl_state,
-        wd_state,
-        out,
     )
+    out = np.zeros((n, TRACE.size))
+    (_run_ideal if ideal_sensors else _run)(params, state, inputs, out)
     return SimulationTrace(
         period_s=period_s,
         data=out,

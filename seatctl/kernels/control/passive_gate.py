@@ -31,29 +31,52 @@ from numpy.typing import NDArray
 
 from seatctl.kernels.control.mass_estimate import biquad, biquad_step
 from seatctl.kernels.jit import kernel
+from seatctl.kernels.layout import declare_layout
 from seatctl.kernels.model.plant import PlantParams, suspension_force
 
 # Layout of the gate's block of the state vector, relative to its start.
-Q_FREE = 0
-QD_FREE = 1
-W_FREE = 2  # three biquads, two states each
-W_BASE = 8
-MS_FREE = 14
-MS_BASE = 15
-COUNT = 16
-STATE_SIZE = 17
+_STATE = declare_layout(
+    "passive gate state",
+    ("q_free", 1),
+    ("qd_free", 1),
+    ("w_free", 6),  # three biquads, two states each
+    ("w_base", 6),
+    ("ms_free", 1),
+    ("ms_base", 1),
+    ("count", 1),
+)
+Q_FREE = _STATE["q_free"]
+QD_FREE = _STATE["qd_free"]
+W_FREE = _STATE["w_free"]
+W_BASE = _STATE["w_base"]
+MS_FREE = _STATE["ms_free"]
+MS_BASE = _STATE["ms_base"]
+COUNT = _STATE["count"]
+STATE_SIZE = _STATE.size
 
 # Layout of its coefficients (one float vector, as for the mass identification).
-C_ENABLED = 0
-C_HIGH_PASS = 1  # biquads (b0, b1, b2, a1, a2)
-C_TRANSITION = 6
-C_STEP = 11
-C_ALPHA = 16
-C_DECIDE_TICKS = 17
-C_RATIO_START = 18
-C_RATIO_END = 19
-C_PERIOD = 20
-COEF_SIZE = 21
+_COEF = declare_layout(
+    "passive gate coefficients",
+    ("enabled", 1),
+    ("high_pass", 5),  # biquads (b0, b1, b2, a1, a2)
+    ("transition", 5),
+    ("step", 5),
+    ("alpha", 1),
+    ("decide_ticks", 1),
+    ("ratio_start", 1),
+    ("ratio_end", 1),
+    ("period", 1),
+)
+C_ENABLED = _COEF["enabled"]
+C_HIGH_PASS = _COEF["high_pass"]
+C_TRANSITION = _COEF["transition"]
+C_STEP = _COEF["step"]
+C_ALPHA = _COEF["alpha"]
+C_DECIDE_TICKS = _COEF["decide_ticks"]
+C_RATIO_START = _COEF["ratio_start"]
+C_RATIO_END = _COEF["ratio_end"]
+C_PERIOD = _COEF["period"]
+COEF_SIZE = _COEF.size
 
 
 def passive_gate_coefficients(
@@ -114,11 +137,11 @@ def passive_gate_reset(state: NDArray[np.float64], at: int) -> None:
 
 @kernel
 def _weighted(
-    x: float, c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int
+    c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int, x: float
 ) -> float:
-    x = biquad_step(x, c, k + C_HIGH_PASS, state, at)
-    x = biquad_step(x, c, k + C_TRANSITION, state, at + 2)
-    return biquad_step(x, c, k + C_STEP, state, at + 4)
+    x = biquad_step(c, k + C_HIGH_PASS, state, at, x)
+    x = biquad_step(c, k + C_TRANSITION, state, at + 2, x)
+    return biquad_step(c, k + C_STEP, state, at + 4, x)
 
 
 @kernel
@@ -159,8 +182,8 @@ def passive_gate_step(
         return 1.0
     state[at + Q_FREE] = q
     state[at + QD_FREE] = qd
-    w_free = _weighted(acc_free, c, k, state, at + W_FREE)
-    w_base = _weighted(acc_base, c, k, state, at + W_BASE)
+    w_free = _weighted(c, k, state, at + W_FREE, acc_free)
+    w_base = _weighted(c, k, state, at + W_BASE, acc_base)
     count = state[at + COUNT] + 1.0
     state[at + COUNT] = count
     # The plain mean until a window has passed, then a running one (both unbiased).
