@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from seatctl.config import I_MAX_HARD_LIMIT_A, WatchdogConfig
 from seatctl.kernels.jit import kernel
+from seatctl.kernels.layout import declare_layout
 
 #: Trip reasons (indices into the counters).
 REASON_NONE, REASON_NONFINITE, REASON_STALE, REASON_OUT_OF_RANGE, REASON_OVERRUN = range(5)
@@ -31,10 +32,47 @@ REASON_STALL = 6
 REASON_NAMES = ("none", "nonfinite", "stale", "out_of_range", "overrun", "amplifier", "stall")
 _N_REASONS = len(REASON_NAMES)
 
-# State vector layout (_AGE: the newest sample's age at the last tick [s]).
-_AGE, _CLEAN, _OVERRUNS, _LATCHED, LAST_COMMAND, _RESET, _ACTIVE = range(7)
-_COUNTS = 7
-STATE_SIZE = _COUNTS + len(REASON_NAMES)
+# State vector layout (age: the newest sample's age at the last tick [s]; counts: trips
+# so far, one slot per reason).
+_STATE = declare_layout(
+    "watchdog state",
+    ("age", 1),
+    ("clean", 1),
+    ("overruns", 1),
+    ("latched", 1),
+    ("last_command", 1),
+    ("reset", 1),
+    ("active", 1),
+    ("counts", _N_REASONS),
+)
+_AGE = _STATE["age"]
+_CLEAN = _STATE["clean"]
+_OVERRUNS = _STATE["overruns"]
+_LATCHED = _STATE["latched"]
+LAST_COMMAND = _STATE["last_command"]
+_RESET = _STATE["reset"]
+_ACTIVE = _STATE["active"]
+_COUNTS = _STATE["counts"]
+STATE_SIZE = _STATE.size
+
+
+class TickInputs(NamedTuple):
+    """What one control tick is given: the newest sample and the facts around it.
+
+    Every field is something the watchdog judges; the estimator reads the channels.
+    """
+
+    #: A new sample arrived this tick (the channels below are its values).
+    fresh: bool
+    #: Age of the newest sample on the host's clock [s] (0 for one that just arrived).
+    sample_age_s: float
+    acc_seat: float
+    acc_base: float
+    rel_disp: float
+    #: The scheduler missed at least one slot before this tick.
+    overrun: bool
+    #: The amplifier reported a thermal shutdown or another fault.
+    amplifier_fault: bool
 
 
 class WatchdogParams(NamedTuple):
@@ -112,45 +150,28 @@ def watchdog_trip(state: NDArray[np.float64], reason: int) -> None:
 
 @kernel
 def watchdog_step(
-    state: NDArray[np.float64],
-    p: WatchdogParams,
-    fresh: bool,
-    sample_age_s: float,
-    acc_seat: float,
-    acc_base: float,
-    rel_disp: float,
-    command_a: float,
-    overrun: bool,
-    amplifier_fault: bool,
+    p: WatchdogParams, state: NDArray[np.float64], inputs: TickInputs, command_a: float
 ) -> float:
     """The current that may reach the amplifier this tick [A].
 
     Parameters
     ----------
-    state
-        Watchdog state, updated in place.
     p
         Limits.
-    fresh
-        A new sample arrived this tick (``acc_*``/``rel_disp`` are its values).
-    sample_age_s
-        Age of the newest sample on the host's clock [s] (0 for one that just arrived);
-        at ``p.stale_age_s`` or older the data is stale, whatever ``fresh`` says.
-    acc_seat, acc_base, rel_disp
-        The newest sample's channels [m/s², m/s², m], checked against the plausibility
-        limits.
+    state
+        Watchdog state, updated in place.
+    inputs
+        This tick's sample and facts; at ``p.stale_age_s`` or older the data is stale,
+        whatever ``inputs.fresh`` says.
     command_a
         The controller's output (or, without a fresh sample, its last output).
-    overrun
-        The scheduler missed at least one slot before this tick.
-    amplifier_fault
-        The amplifier reported a thermal shutdown or another fault.
 
     Returns
     -------
     float
         Safe current: 0 while latched, else ``command_a`` clamped to [0, I_max].
     """
+    fresh, sample_age_s, overrun = inputs.fresh, inputs.sample_age_s, inputs.overrun
     state[_RESET] = 0.0
     fault = REASON_NONE
     state[_AGE] = sample_age_s
@@ -159,13 +180,13 @@ def watchdog_step(
     else:
         state[_OVERRUNS] = 0.0
 
-    if amplifier_fault:
+    if inputs.amplifier_fault:
         fault = REASON_AMPLIFIER
     elif not sample_age_s < p.stale_age_s:
         fault = REASON_STALE  # a NaN age is stale too
     elif state[_OVERRUNS] >= p.overrun_limit:
         fault = REASON_OVERRUN
-    elif fresh and not sample_in_range(p, acc_seat, acc_base, rel_disp):
+    elif fresh and not sample_in_range(p, inputs.acc_seat, inputs.acc_base, inputs.rel_disp):
         fault = REASON_OUT_OF_RANGE  # also catches NaN samples
     elif not math.isfinite(command_a):
         fault = REASON_NONFINITE

@@ -21,9 +21,13 @@ from hal import AmplifierStatus, Sample, SensorPort
 from seatctl.config import Config, load_config
 from seatctl.errors import ConfigError
 from seatctl.kernels.control.controller import Controller
-from seatctl.kernels.control.estimator import estimator_finish_calibration, new_estimator_state
-from seatctl.kernels.tick import restart_after_stall
-from seatctl.kernels.watchdog import is_latched, new_watchdog_state, trip_counts
+from seatctl.kernels.control.estimator import (
+    estimator_finish_calibration,
+    estimator_params,
+    new_estimator_state,
+)
+from seatctl.kernels.tick import TickParams, TickState, restart_after_stall
+from seatctl.kernels.watchdog import is_latched, new_watchdog_state, trip_counts, watchdog_params
 from seatctl.runtime.backends import context_for
 from seatctl.runtime.clock import VirtualClock
 from seatctl.runtime.loop import RunResult, run_daemon
@@ -223,7 +227,12 @@ def test_restart_after_stall_latches_and_restarts_law_and_filters() -> None:
     estimator_finish_calibration(est_state)
     offsets = est_state.copy()
     wd = new_watchdog_state()
-    assert restart_after_stall(ctrl.params, ctrl.state, est_state, wd) == 0.0
+    params = TickParams(
+        estimator_params(config.estimator, config.runtime.period_s),
+        ctrl.params,
+        watchdog_params(config.watchdog),
+    )
+    assert restart_after_stall(params, TickState(est_state, ctrl.state, wd)) == 0.0
     assert is_latched(wd) and trip_counts(wd)["stall"] == 1
     fresh_ctrl = Controller(config).state
     assert np.array_equal(ctrl.state, fresh_ctrl)

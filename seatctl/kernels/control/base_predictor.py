@@ -32,26 +32,48 @@ import numpy as np
 from numpy.typing import NDArray
 
 from seatctl.kernels.jit import kernel
+from seatctl.kernels.layout import declare_layout
 
 # Layout of the predictor's coefficients, relative to their start.
-C_ORDER = 0
-C_WINDOW = 1
-C_REFIT = 2
-C_MIN_SAMPLES = 3
-C_RIDGE = 4
-C_GATE_STEPS = 5
-C_GATE_ALPHA = 6
-C_RING_SIZE = 7
-COEF_SIZE = 8
+_COEF = declare_layout(
+    "base predictor coefficients",
+    ("order", 1),
+    ("window", 1),
+    ("refit", 1),
+    ("min_samples", 1),
+    ("ridge", 1),
+    ("gate_steps", 1),
+    ("gate_alpha", 1),
+    ("ring_size", 1),
+)
+C_ORDER = _COEF["order"]
+C_WINDOW = _COEF["window"]
+C_REFIT = _COEF["refit"]
+C_MIN_SAMPLES = _COEF["min_samples"]
+C_RIDGE = _COEF["ridge"]
+C_GATE_STEPS = _COEF["gate_steps"]
+C_GATE_ALPHA = _COEF["gate_alpha"]
+C_RING_SIZE = _COEF["ring_size"]
+COEF_SIZE = _COEF.size
 
 # Layout of its state block: scalars first, then the arrays (offsets from the order).
-N_SAMPLES = 0
-SINCE_FIT = 1
-FITTED = 2
-MS_ERR = 3
-MS_SIG = 4
-GATE_COUNT = 5
-AR_COEF = 6
+_STATE = declare_layout(
+    "base predictor state scalars",
+    ("n_samples", 1),
+    ("since_fit", 1),
+    ("fitted", 1),
+    ("ms_err", 1),
+    ("ms_sig", 1),
+    ("gate_count", 1),
+)
+N_SAMPLES = _STATE["n_samples"]
+SINCE_FIT = _STATE["since_fit"]
+FITTED = _STATE["fitted"]
+MS_ERR = _STATE["ms_err"]
+MS_SIG = _STATE["ms_sig"]
+GATE_COUNT = _STATE["gate_count"]
+#: The arrays start after the scalars; their lengths depend on the AR order.
+AR_COEF = _STATE.size
 
 
 def base_predictor_coefficients(

@@ -61,46 +61,85 @@ from seatctl.kernels.control.plan_search import (
     search_steps_worst,
 )
 from seatctl.kernels.jit import kernel
+from seatctl.kernels.layout import declare_layout
 from seatctl.kernels.model.plant import PlantParams
 
 # Layout of the law's coefficients, relative to their start; the O_* are offsets of the
 # arrays in its state block, K_AR the predictor's own coefficient block.
-K_BLOCK_TICKS = 0
-K_BLOCKS = 1
-K_LEVELS = 2
-K_TAIL_TICKS = 3
-K_DELAY_TICKS = 4
-K_LAG_STEP = 5
-K_PERIOD = 6
-K_BUDGET = 7
-K_GATE_OFF = 8
-K_GATE_ON = 9
-K_PREFIX_TICKS = 10
-K_FORECAST_STEPS = 11
-K_I_MAX = 12
-O_RING = 13
-O_PLAN = 14
-O_BEST = 15
-O_DIGITS = 16
-O_CTL = 17
-O_LEVELS = 18
-O_ZDD = 19
-O_FORECAST = 20
-O_AR = 21
-K_STATE_SIZE = 22
-K_AR = 23
-COEF_SIZE = K_AR + AR_COEF_SIZE
+_COEF = declare_layout(
+    "mpc coefficients",
+    ("block_ticks", 1),
+    ("blocks", 1),
+    ("levels", 1),
+    ("tail_ticks", 1),
+    ("delay_ticks", 1),
+    ("lag_step", 1),
+    ("period", 1),
+    ("budget", 1),
+    ("gate_off", 1),
+    ("gate_on", 1),
+    ("prefix_ticks", 1),
+    ("forecast_steps", 1),
+    ("i_max", 1),
+    ("ring", 1),
+    ("plan", 1),
+    ("best", 1),
+    ("digits", 1),
+    ("ctl", 1),
+    ("levels_at", 1),
+    ("zdd", 1),
+    ("forecast", 1),
+    ("ar_at", 1),
+    ("state_size", 1),
+    ("ar", AR_COEF_SIZE),
+)
+K_BLOCK_TICKS = _COEF["block_ticks"]
+K_BLOCKS = _COEF["blocks"]
+K_LEVELS = _COEF["levels"]
+K_TAIL_TICKS = _COEF["tail_ticks"]
+K_DELAY_TICKS = _COEF["delay_ticks"]
+K_LAG_STEP = _COEF["lag_step"]
+K_PERIOD = _COEF["period"]
+K_BUDGET = _COEF["budget"]
+K_GATE_OFF = _COEF["gate_off"]
+K_GATE_ON = _COEF["gate_on"]
+K_PREFIX_TICKS = _COEF["prefix_ticks"]
+K_FORECAST_STEPS = _COEF["forecast_steps"]
+K_I_MAX = _COEF["i_max"]
+O_RING = _COEF["ring"]
+O_PLAN = _COEF["plan"]
+O_BEST = _COEF["best"]
+O_DIGITS = _COEF["digits"]
+O_CTL = _COEF["ctl"]
+O_LEVELS = _COEF["levels_at"]
+O_ZDD = _COEF["zdd"]
+O_FORECAST = _COEF["forecast"]
+O_AR = _COEF["ar_at"]
+K_STATE_SIZE = _COEF["state_size"]
+K_AR = _COEF["ar"]
+COEF_SIZE = _COEF.size
 
 # Scalars at the start of the state block.
-PHASE = 0
-I_MODEL = 1
-CMD_POS = 2
-ACC_SUM = 3
-ACTIVE = 4
-BLOCK_CURRENT = 5
-WK_NOW = 6  # three biquads, two states each
-STARTED = 12
-SCALARS = 13
+_STATE = declare_layout(
+    "mpc state scalars",
+    ("phase", 1),
+    ("i_model", 1),
+    ("cmd_pos", 1),
+    ("acc_sum", 1),
+    ("active", 1),
+    ("block_current", 1),
+    ("wk_now", 6),  # three biquads, two states each
+    ("started", 1),
+)
+PHASE = _STATE["phase"]
+I_MODEL = _STATE["i_model"]
+CMD_POS = _STATE["cmd_pos"]
+ACC_SUM = _STATE["acc_sum"]
+ACTIVE = _STATE["active"]
+BLOCK_CURRENT = _STATE["block_current"]
+WK_NOW = _STATE["wk_now"]
+STARTED = _STATE["started"]
+SCALARS = _STATE.size
 
 
 def mpc_coefficients(
@@ -346,9 +385,9 @@ def mpc_step(
     if not math.isfinite(acc_base):
         acc_base = 0.0
     w = at + WK_NOW
-    y = biquad_step(acc_seat, c, kw, state, w)
-    y = biquad_step(y, c, kw + 5, state, w + 2)
-    biquad_step(y, c, kw + 10, state, w + 4)
+    y = biquad_step(c, kw, state, w, acc_seat)
+    y = biquad_step(c, kw + 5, state, w + 2, y)
+    biquad_step(c, kw + 10, state, w + 4, y)
     phase = int(state[at + PHASE])
     plan = at + int(c[k + O_PLAN])
     level_step = c[k + K_I_MAX] / max(c[k + K_LEVELS] - 1.0, 1.0)

@@ -27,11 +27,19 @@ from numpy.typing import NDArray
 
 from seatctl.kernels.control.mass_estimate import biquad_step
 from seatctl.kernels.jit import kernel
+from seatctl.kernels.layout import declare_layout
 from seatctl.kernels.model.plant import PlantParams, suspension_force
 
 #: Values per level state: q, q', coil current, Wk filter (3 biquads x 2), score.
-S_Q, S_QD, S_IA, S_WK, S_COST = 0, 1, 2, 3, 9
-LEVEL_SIZE = 10
+_LEVEL = declare_layout(
+    "plan search level state", ("q", 1), ("qd", 1), ("ia", 1), ("wk", 6), ("cost", 1)
+)
+S_Q = _LEVEL["q"]
+S_QD = _LEVEL["qd"]
+S_IA = _LEVEL["ia"]
+S_WK = _LEVEL["wk"]
+S_COST = _LEVEL["cost"]
+LEVEL_SIZE = _LEVEL.size
 
 #: Search modes.
 MODE_WARM, MODE_WALK, MODE_DONE = 0.0, 1.0, 2.0
@@ -89,9 +97,9 @@ def rollout(
         ia = ia_next
         qd += h * (acc - zdd[z_at + j])
         q += h * qd
-        y = biquad_step(acc, wk, kw, s, w)
-        y = biquad_step(y, wk, kw + 5, s, w + 2)
-        y = biquad_step(y, wk, kw + 10, s, w + 4)
+        y = biquad_step(wk, kw, s, w, acc)
+        y = biquad_step(wk, kw + 5, s, w + 2, y)
+        y = biquad_step(wk, kw + 10, s, w + 4, y)
         cost += y * y
     s[at + S_Q] = q
     s[at + S_QD] = qd
