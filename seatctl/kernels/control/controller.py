@@ -21,7 +21,12 @@ from seatctl.kernels.control.mass_estimate import (
     mass_estimate_step,
     mass_estimate_value,
 )
-from seatctl.kernels.control.mpc import mpc_output_cut, mpc_reset, mpc_step
+from seatctl.kernels.control.mpc import (
+    mpc_fallback_current,
+    mpc_output_cut,
+    mpc_reset,
+    mpc_step,
+)
 from seatctl.kernels.control.params import (
     COEF_GATE,
     COEF_GATE_AT,
@@ -45,7 +50,12 @@ from seatctl.kernels.control.params import (
     controller_params,
     controller_state_size,
 )
+from seatctl.kernels.control.passive_gate import C_DECIDE_TICKS as GATE_DECIDE_TICKS
+from seatctl.kernels.control.passive_gate import C_ENABLED as GATE_ENABLED
 from seatctl.kernels.control.passive_gate import C_HIGH_PASS as GATE_WK
+from seatctl.kernels.control.passive_gate import COUNT as GATE_COUNT
+from seatctl.kernels.control.passive_gate import MS_BASE as GATE_MS_BASE
+from seatctl.kernels.control.passive_gate import MS_FREE as GATE_MS_FREE
 from seatctl.kernels.control.passive_gate import passive_gate_reset, passive_gate_step
 from seatctl.kernels.control.skyhook import skyhook_step
 from seatctl.kernels.jit import kernel
@@ -125,14 +135,24 @@ def _mpc_tick(
     est: NDArray[np.float64],
     rec: NDArray[np.float64],
 ) -> float:
-    # The predictive law with the seated mass identified and, as its fallback, the
-    # passive gate's choice between the free and the held seat.
+    # The predictive law with the seated mass identified and, as its fallback, the free
+    # or the held seat, whichever the passive gate's model of the free seat finds better
+    # (its mean squares, not its ramp: see mpc_fallback_current).
     at = int(p.coef[COEF_MASS_AT])
     mass_kg = mass_estimate_step(
         p.coef, COEF_MASS, p.model, state, at, est[EST_ACC_SEAT], est[EST_Q], est[EST_QD]
     )
-    gate = passive_gate_step(
-        p.coef, COEF_GATE, p.model, state, int(p.coef[COEF_GATE_AT]), est[EST_ACC_BASE], mass_kg
+    gate_at = int(p.coef[COEF_GATE_AT])
+    passive_gate_step(p.coef, COEF_GATE, p.model, state, gate_at, est[EST_ACC_BASE], mass_kg)
+    mpc_at = int(p.coef[COEF_MPC_AT])
+    fallback_a = mpc_fallback_current(
+        state,
+        mpc_at,
+        state[gate_at + GATE_MS_FREE],
+        state[gate_at + GATE_MS_BASE],
+        p.coef[COEF_GATE + GATE_ENABLED] != 0.0
+        and state[gate_at + GATE_COUNT] >= p.coef[COEF_GATE + GATE_DECIDE_TICKS],
+        p.i_max_a,
     )
     current = mpc_step(
         p.coef,
@@ -140,13 +160,13 @@ def _mpc_tick(
         COEF_GATE + GATE_WK,
         p.model,
         state,
-        int(p.coef[COEF_MPC_AT]),
+        mpc_at,
         est[EST_ACC_SEAT],
         est[EST_ACC_BASE],
         est[EST_Q],
         est[EST_QD],
         mass_kg,
-        gate * p.i_max_a,
+        fallback_a,
     )
     mass_estimate_command(p.coef, COEF_MASS, state, at, current)
     rec[REC_MASS] = mass_kg

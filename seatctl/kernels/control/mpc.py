@@ -20,10 +20,14 @@ is driven by its own commands, so a watchdog cut has to be told (:func:`mpc_outp
 
 A gate falls back to the best constant behaviour when the road is not predictable: the
 AR model scores its own forecasts ``gate_steps`` ahead, and while the error's mean
-square exceeds ``gate_off`` times the signal's the law plays the passive gate's choice
-(the free seat or the held one, :mod:`seatctl.kernels.control.passive_gate`) instead of its plan;
-it returns to the plan below ``gate_on`` (a hysteresis, so that a ratio near the
-threshold does not toggle the law every block).
+square exceeds ``gate_off`` times the signal's the law plays a constant instead of its
+plan; it returns to the plan below ``gate_on`` (a hysteresis, so that a ratio near the
+threshold does not toggle the law every block). The constant is the better of the two
+the search itself chooses between, the free seat (0 A) or the held one (I_max), judged
+by :func:`mpc_fallback_current` on the running Wk-weighted mean squares of the law's
+model of the free seat and of the base (the held seat all but follows the base). Not the
+passive gate's ramp: its intermediate currents ride worse than either end, and its
+thresholds are set for ``abcc``.
 
 The kernels work on a block of the controller's state starting at ``at`` and on the
 coefficients ``c[k:]`` laid out by :func:`mpc_coefficients`; they allocate nothing.
@@ -100,7 +104,11 @@ ACTIVE = 4
 BLOCK_CURRENT = 5
 WK_NOW = 6  # three biquads, two states each
 STARTED = 12
-SCALARS = 13
+FALLBACK_FREE = 13  # 1: the fallback is the free seat (0 A), 0: the held one
+SCALARS = 14
+
+#: Half-width of the fallback's hysteresis on the free/held r.m.s. ratio.
+FALLBACK_HYSTERESIS = 0.02
 
 
 def mpc_coefficients(
@@ -231,6 +239,42 @@ def mpc_output_cut(c: NDArray[np.float64], k: int, state: NDArray[np.float64], a
         pos = int(state[at + CMD_POS])
         last = pos - 1 if pos > 0 else delay - 1
         state[at + int(c[k + O_RING]) + last] = 0.0
+
+
+@kernel
+def mpc_fallback_current(
+    state: NDArray[np.float64],
+    at: int,
+    ms_free: float,
+    ms_held: float,
+    is_decided: bool,
+    i_max_a: float,
+) -> float:
+    """The constant the law falls back to [A]: 0 where the free seat rides better, else I_max.
+
+    Parameters
+    ----------
+    state, at
+        Controller state and the start of the law's block (the choice is kept there).
+    ms_free, ms_held
+        Running mean squares of the Wk-weighted acceleration of the model free seat and
+        of the held seat (the base) [(m/s^2)^2].
+    is_decided
+        False while those means are too young to judge (the held seat is played then).
+    i_max_a
+        The held seat's current [A].
+    """
+    if not (is_decided and ms_held > 0.0 and math.isfinite(ms_free)):
+        state[at + FALLBACK_FREE] = 0.0
+        return i_max_a
+    # Mean squares compared against the squared ratio band: no square root per tick.
+    low = (1.0 - FALLBACK_HYSTERESIS) ** 2
+    high = (1.0 + FALLBACK_HYSTERESIS) ** 2
+    if ms_free < low * ms_held:
+        state[at + FALLBACK_FREE] = 1.0
+    elif ms_free > high * ms_held:
+        state[at + FALLBACK_FREE] = 0.0
+    return 0.0 if state[at + FALLBACK_FREE] != 0.0 else i_max_a
 
 
 @kernel

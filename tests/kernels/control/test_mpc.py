@@ -280,3 +280,31 @@ def test_mpc_beats_the_best_constant_current_on_em3() -> None:
         for i in (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
     ]
     assert law < 0.99 * min(constants)
+
+
+@pytest.mark.parametrize(
+    ("road", "mass_kg", "better_a"),
+    [("em9", 50.0, 0.0), ("em3", 60.0, 2.0)],
+)
+def test_mpc_falling_back_rides_as_the_better_end_constant(
+    road: str, mass_kg: float, better_a: float
+) -> None:
+    # A gate ratio of 0 keeps the law on its fallback for the whole run. EM9 at 50 kg
+    # rides best free, EM3 at 60 kg best held (the constant-current runs say so); the
+    # fallback must find that out and ride as that constant does, not as an
+    # intermediate current would.
+    base = [f"excitation.name={road}", "excitation.duration_s=20", f"plant.mass_kg={mass_kg}"]
+    law = simulate(
+        load_config(None, [*base, "controller.name=mpc", "controller.mpc_gate_ratio=0"])
+    ).metrics.fw_rms
+    constants = {
+        i: simulate(
+            load_config(
+                None, [*base, "controller.name=passive", f"controller.passive_current_a={i}"]
+            )
+        ).metrics.fw_rms
+        for i in (0.0, 1.0, 2.0)
+    }
+    assert min(constants, key=constants.__getitem__) == better_a
+    # The first second is played held, before the comparison may decide.
+    assert law == pytest.approx(constants[better_a], rel=0.01)
