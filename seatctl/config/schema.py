@@ -257,6 +257,9 @@ class ControllerConfig:
     mpc_horizon_s: float = fld(
         0.50, lo=0.01, hi=2.0, doc="mpc: how far the score looks past the plan reaching the coil"
     )
+    mpc_tail_step_s: float = fld(
+        0.010, lo=0.001, hi=0.05, doc="mpc: integration step over the held tail of the horizon"
+    )
     mpc_steps_per_tick: int = fld(
         0,
         lo=0,

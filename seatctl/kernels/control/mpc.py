@@ -51,6 +51,7 @@ from seatctl.kernels.control.base_predictor import (
     base_predictor_state_size,
 )
 from seatctl.kernels.control.mass_estimate import biquad_step
+from seatctl.kernels.control.passive_gate import C_HIGH_PASS, passive_gate_coefficients
 from seatctl.kernels.control.plan_search import (
     LEVEL_SIZE,
     MODE_DONE,
@@ -60,9 +61,12 @@ from seatctl.kernels.control.plan_search import (
     S_Q,
     S_QD,
     S_WK,
+    T_STEPS,
+    TAIL_SIZE,
     rollout,
     search_slice,
     search_steps_worst,
+    tail_coefficients,
 )
 from seatctl.kernels.jit import kernel
 from seatctl.kernels.model.plant import PlantParams
@@ -92,7 +96,8 @@ O_ZDD = 19
 O_FORECAST = 20
 O_AR = 21
 K_STATE_SIZE = 22
-K_AR = 23
+K_TAIL = 23
+K_AR = K_TAIL + TAIL_SIZE
 COEF_SIZE = K_AR + AR_COEF_SIZE
 
 # Scalars at the start of the state block.
@@ -119,6 +124,7 @@ def mpc_coefficients(
     blocks: int,
     levels: int,
     horizon_s: float,
+    tail_step_s: float,
     steps_per_tick: int,
     delay_s: float,
     lag_s: float,
@@ -143,6 +149,8 @@ def mpc_coefficients(
         Blocks per plan; currents per block, evenly spaced from 0 to ``i_max_a``.
     horizon_s
         How far the score looks past the moment the plan reaches the coil [s].
+    tail_step_s
+        Integration step over the held tail of the horizon [s] (whole ticks).
     steps_per_tick
         Model steps the search may take per tick; 0: enough for the whole walk without
         pruning. Below that, a walk cut short plays the best plan found so far (the
@@ -164,6 +172,14 @@ def mpc_coefficients(
     block = max(int(round(block_s / period_s)), 1)
     delay = int(round(delay_s / period_s))
     tail = max(int(round(horizon_s / period_s)) - blocks * block, 1)
+    stride = max(int(round(tail_step_s / period_s)), 1)
+    # The Wk biquads are the passive gate's, which mpc_step is handed at run time.
+    wk = passive_gate_coefficients(
+        period_s=period_s, enabled=True, window_s=1.0, decide_s=0.0, ratio_start=1.0, ratio_end=0.5
+    )
+    lag_step = 1.0 - math.exp(-period_s / lag_s) if lag_s > 0.0 else 1.0
+    tail_c = tail_coefficients(wk, C_HIGH_PASS, tail_ticks=tail, stride=stride, lag_step=lag_step)
+    tail = int(tail_c[T_STEPS]) * stride  # whole coarse steps
     prefix = delay + block
     total = prefix + blocks * block + tail
     forecast = -(-total // block) + 2
@@ -173,11 +189,11 @@ def mpc_coefficients(
     c[K_LEVELS] = levels
     c[K_TAIL_TICKS] = tail
     c[K_DELAY_TICKS] = delay
-    c[K_LAG_STEP] = 1.0 - math.exp(-period_s / lag_s) if lag_s > 0.0 else 1.0
+    c[K_LAG_STEP] = lag_step
     c[K_PERIOD] = period_s
     # The whole walk without pruning fits in one block's ticks; the boundary tick also
     # forecasts and integrates the prefix.
-    worst = -(-search_steps_worst(blocks, levels, block, tail) // block)
+    worst = -(-search_steps_worst(blocks, levels, block, int(tail_c[T_STEPS])) // block)
     c[K_BUDGET] = worst if steps_per_tick <= 0 else min(steps_per_tick, worst)
     c[K_GATE_OFF] = gate_ratio
     c[K_GATE_ON] = 0.9 * gate_ratio
@@ -194,6 +210,7 @@ def mpc_coefficients(
         gate_steps=max(int(round(gate_horizon_s / block_samples)), 1),
         gate_alpha=min(1.0, block_samples / gate_window_s),
     )
+    c[K_TAIL:K_AR] = tail_c
     c[K_AR:] = ar
     o = SCALARS
     c[O_RING] = o
@@ -433,7 +450,7 @@ def mpc_step(
             int(c[k + K_LEVELS]),
             level_step,
             block,
-            int(c[k + K_TAIL_TICKS]),
+            k + K_TAIL,
             state,
             at + int(c[k + O_ZDD]) + int(c[k + K_PREFIX_TICKS]),
             c[k + K_LAG_STEP],

@@ -145,6 +145,7 @@ def controller_params(config: Config) -> ControllerParams:
         blocks=c.mpc_blocks,
         levels=c.mpc_levels,
         horizon_s=c.mpc_horizon_s,
+        tail_step_s=c.mpc_tail_step_s,
         steps_per_tick=c.mpc_steps_per_tick,
         delay_s=delay_s,
         lag_s=lag_s,

@@ -18,9 +18,20 @@ The walk stops after a budget of integration steps and resumes on the next call 
 where it stopped: the caller spreads one decision over the ticks of a block.
 
 Each level state holds q, q', the coil current, the six Wk filter states and the score.
+
+The held tail is most of a plan's length and of the search's work, but the seat has
+settled into the held level's behaviour there, so it is integrated with a coarse step of
+``stride`` ticks (:func:`rollout_tail`): the velocity linearly implicit in the damping
+(at the held maximum current the damper's slope times a 10 ms step is far above the
+explicit methods' stability limit, and an implicit step stays bounded and settles as the
+locked seat does), the seat acceleration held over the step, and the 1 ms Wk filter
+advanced and scored exactly for that held input (its state maps one to one, so the fine
+blocks hand over to the tail without a transient).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +43,14 @@ from seatctl.kernels.model.plant import PlantParams, suspension_force
 #: Values per level state: q, q', coil current, Wk filter (3 biquads x 2), score.
 S_Q, S_QD, S_IA, S_WK, S_COST = 0, 1, 2, 3, 9
 LEVEL_SIZE = 10
+
+#: Layout of the tail's coefficient block: coarse steps, ticks per step, the coil lag
+#: over a step, then the Wk filter over a step (state transition, input, score form).
+T_STEPS, T_STRIDE, T_LAG_STEP, T_PHI, T_GAMMA, T_SCORE = 0, 1, 2, 3, 39, 45
+TAIL_SIZE = 94
+
+#: A coarse tail step's work in fine steps (two force evaluations and the 7 x 7 score).
+TAIL_STEP_COST = 4
 
 #: Search modes.
 MODE_WARM, MODE_WALK, MODE_DONE = 0.0, 1.0, 2.0
@@ -99,6 +118,160 @@ def rollout(
     s[at + S_COST] = cost
 
 
+def tail_coefficients(
+    wk: NDArray[np.float64], kw: int, *, tail_ticks: int, stride: int, lag_step: float
+) -> NDArray[np.float64]:
+    """The coarse tail's coefficient block for :func:`rollout_tail`.
+
+    Parameters
+    ----------
+    wk, kw
+        The three 1 ms Wk biquads, contiguous from ``wk[kw]`` (as for :func:`rollout`).
+    tail_ticks
+        Length of the tail [ticks]; rounded up to whole steps.
+    stride
+        Ticks per coarse step.
+    lag_step
+        1 - exp(-h / tau_mr) of one tick (1: no lag).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``TAIL_SIZE`` values, layout ``T_*``.
+    """
+    # The cascade of the three DF2T biquads as one linear map of (6 states, input):
+    # its columns are the images of the unit vectors, found by running the filter.
+    step = np.zeros((7, 7))
+    for col in range(7):
+        x = np.zeros(6)
+        u = 0.0
+        if col < 6:
+            x[col] = 1.0
+        else:
+            u = 1.0
+        y = u
+        for b in range(3):
+            c = wk[kw + 5 * b : kw + 5 * b + 5]
+            out = c[0] * y + x[2 * b]
+            x[2 * b] = c[1] * y - c[3] * out + x[2 * b + 1]
+            x[2 * b + 1] = c[2] * y - c[4] * out
+            y = out
+        step[:6, col] = x
+        step[6, col] = y  # the output of the tick, before the states advance
+    a, b_in = step[:6, :6], step[:6, 6]
+    c_out, d_out = step[6, :6], step[6, 6]
+    phi = np.eye(6)
+    gamma = np.zeros(6)
+    score = np.zeros((7, 7))
+    for _ in range(stride):
+        row = np.concatenate([c_out @ phi, [c_out @ gamma + d_out]])
+        score += np.outer(row, row)
+        gamma = a @ gamma + b_in
+        phi = a @ phi
+    t = np.zeros(TAIL_SIZE)
+    t[T_STEPS] = -(-max(tail_ticks, 1) // stride)
+    t[T_STRIDE] = stride
+    t[T_LAG_STEP] = 1.0 - (1.0 - lag_step) ** stride
+    t[T_PHI : T_PHI + 36] = phi.ravel()
+    t[T_GAMMA : T_GAMMA + 6] = gamma
+    t[T_SCORE : T_SCORE + 49] = score.ravel()
+    return t
+
+
+@kernel
+def _force_slope(q: float, qd: float, current_a: float, model: PlantParams) -> float:
+    # d(suspension force)/dq' [N s/m] of paper eq. 5-7 and 9: the spring's viscous term
+    # and the damper's, whose tanh part is the stiff one at high current.
+    d = model.damper
+    m = math.tanh(d.alpha3 * (model.r_d * qd + d.k * model.r_d * q))
+    damper = (d.k1 * current_a + d.b1) * d.alpha3 * (1.0 - m * m) + d.k2 * current_a + d.b2
+    return -(model.r_s * model.r_s * model.spring.c_r + model.r_d * model.r_d * damper)
+
+
+@kernel
+def rollout_tail(
+    model: PlantParams,
+    inv_mass: float,
+    t: NDArray[np.float64],
+    kt: int,
+    s: NDArray[np.float64],
+    at: int,
+    current_a: float,
+    zdd: NDArray[np.float64],
+    z_at: int,
+    h: float,
+) -> None:
+    """Integrate the held tail in coarse steps with the coil driven at ``current_a``.
+
+    Parameters
+    ----------
+    model, inv_mass
+        The law's plant model and 1 / its seated mass [1/kg].
+    t, kt
+        The tail's coefficient block at ``t[kt]`` (:func:`tail_coefficients`).
+    s, at
+        Level state (``LEVEL_SIZE`` values at ``s[at]``), advanced in place.
+    current_a
+        Current at the coil driver's input [A].
+    zdd, z_at
+        Base acceleration per tick [m/s^2], from ``zdd[z_at]`` (``steps * stride`` of them).
+    h
+        Tick [s].
+    """
+    steps = int(t[kt + T_STEPS])
+    stride = int(t[kt + T_STRIDE])
+    lag_step = t[kt + T_LAG_STEP]
+    big_h = stride * h
+    q = s[at + S_Q]
+    qd = s[at + S_QD]
+    ia = s[at + S_IA]
+    cost = s[at + S_COST]
+    w = at + S_WK
+    phi = kt + T_PHI
+    gamma = kt + T_GAMMA
+    score = kt + T_SCORE
+    for j in range(steps):
+        ia_next = ia + lag_step * (current_a - ia)
+        i_mid = 0.5 * (ia + ia_next)
+        ia = ia_next
+        acc = suspension_force(q, qd, i_mid, model) * inv_mass
+        slope = _force_slope(q, qd, i_mid, model) * inv_mass
+        z = zdd[z_at + j * stride + stride // 2]
+        qd_next = qd + big_h * (acc - z) / (1.0 - big_h * slope)
+        acc = (qd_next - qd) / big_h + z  # the step's own seat acceleration
+        qd = qd_next
+        q += big_h * qd
+        # The exact 1 ms filter over the step for the held input: score (the quadratic
+        # form in the six filter states and the input), then advance the states.
+        quad = t[score + 48] * acc * acc
+        for r in range(6):
+            row = 2.0 * t[score + 7 * r + 6] * acc
+            for col in range(6):
+                row += t[score + 7 * r + col] * s[w + col]
+            quad += s[w + r] * row
+        cost += quad
+        y0 = t[gamma] * acc
+        y1 = t[gamma + 1] * acc
+        y2 = t[gamma + 2] * acc
+        y3 = t[gamma + 3] * acc
+        y4 = t[gamma + 4] * acc
+        y5 = t[gamma + 5] * acc
+        for col in range(6):
+            xc = s[w + col]
+            y0 += t[phi + col] * xc
+            y1 += t[phi + 6 + col] * xc
+            y2 += t[phi + 12 + col] * xc
+            y3 += t[phi + 18 + col] * xc
+            y4 += t[phi + 24 + col] * xc
+            y5 += t[phi + 30 + col] * xc
+        s[w], s[w + 1], s[w + 2] = y0, y1, y2
+        s[w + 3], s[w + 4], s[w + 5] = y3, y4, y5
+    s[at + S_Q] = q
+    s[at + S_QD] = qd
+    s[at + S_IA] = ia
+    s[at + S_COST] = cost
+
+
 @kernel
 def _copy_level(s: NDArray[np.float64], src: int, dst: int) -> None:
     for j in range(LEVEL_SIZE):
@@ -135,7 +308,7 @@ def search_slice(
     n_levels: int,
     level_step_a: float,
     block_ticks: int,
-    tail_ticks: int,
+    kt: int,
     zdd: NDArray[np.float64],
     z_at: int,
     lag_step: float,
@@ -158,8 +331,10 @@ def search_slice(
         Mode, first level to integrate, best score (three values).
     n_blocks, n_levels, level_step_a
         Plan length, levels per block, and the current between levels [A].
-    block_ticks, tail_ticks
-        Length of a block and of the held tail [ticks].
+    block_ticks
+        Length of a block [ticks].
+    kt
+        Start of the held tail's coefficient block in ``wk`` (:func:`tail_coefficients`).
     zdd, z_at
         Predicted base acceleration per tick from where the plan starts.
     budget
@@ -202,21 +377,10 @@ def search_slice(
         tail_at = end + LEVEL_SIZE  # scratch beyond the last level
         _copy_level(s, end, tail_at)
         current = level_step_a * s[digits_at + n_blocks - 1]
-        rollout(
-            model,
-            inv_mass,
-            wk,
-            kw,
-            s,
-            tail_at,
-            current,
-            zdd,
-            z_at + n_blocks * block_ticks,
-            tail_ticks,
-            lag_step,
-            h,
+        rollout_tail(
+            model, inv_mass, wk, kt, s, tail_at, current, zdd, z_at + n_blocks * block_ticks, h
         )
-        used += tail_ticks
+        used += int(wk[kt + T_STEPS]) * TAIL_STEP_COST
         cost = s[tail_at + S_COST]
         if cost < best:
             best = cost
@@ -237,9 +401,11 @@ def search_slice(
     return used
 
 
-def search_steps_worst(n_blocks: int, n_levels: int, block_ticks: int, tail_ticks: int) -> int:
-    """Integration steps of one whole decision without any pruning (the budget's basis)."""
+def search_steps_worst(n_blocks: int, n_levels: int, block_ticks: int, tail_steps: int) -> int:
+    """Integration steps of one whole decision without any pruning (the budget's basis),
+    a coarse tail step counted as ``TAIL_STEP_COST`` fine ones."""
+    tail = tail_steps * TAIL_STEP_COST
     blocks = sum(n_levels**j for j in range(1, n_blocks + 1)) * block_ticks
-    leaves = n_levels**n_blocks * tail_ticks
-    warm = n_blocks * block_ticks + tail_ticks
+    leaves = n_levels**n_blocks * tail
+    warm = n_blocks * block_ticks + tail
     return blocks + leaves + warm

@@ -108,6 +108,9 @@ def _search_case(blocks: int, levels: int) -> dict:
         period_s=0.001, enabled=True, window_s=4.0, decide_s=1.0, ratio_start=0.95, ratio_end=0.88
     )
     block, tail = 10, 40
+    wk = np.concatenate(
+        [wk, ps.tail_coefficients(wk, 1, tail_ticks=tail, stride=5, lag_step=1.0 - math.exp(-0.1))]
+    )
     rng = np.random.default_rng(3)
     t = np.arange(blocks * block + tail) * 0.001
     zdd = 3.0 * np.sin(2 * np.pi * 2.3 * t + rng.uniform(0, 6)) + rng.normal(0, 0.3, t.size)
@@ -118,6 +121,7 @@ def _search_case(blocks: int, levels: int) -> dict:
         "inv_mass": 1.0 / 60.0,
         "wk": wk,
         "kw": 1,
+        "kt": len(wk) - ps.TAIL_SIZE,
         "blocks": blocks,
         "levels": levels,
         "step": 2.0 / (levels - 1),
@@ -137,9 +141,9 @@ def _brute_force(case: dict) -> tuple[tuple[int, ...], float]:
             ps.rollout(case["model"], case["inv_mass"], case["wk"], case["kw"], s, 0,
                        case["step"] * d, case["zdd"], j * case["block"], case["block"],
                        case["lag"], 0.001)  # fmt: skip
-        ps.rollout(case["model"], case["inv_mass"], case["wk"], case["kw"], s, 0,
-                   case["step"] * plan[-1], case["zdd"], case["blocks"] * case["block"],
-                   case["tail"], case["lag"], 0.001)  # fmt: skip
+        ps.rollout_tail(case["model"], case["inv_mass"], case["wk"], case["kt"], s, 0,
+                        case["step"] * plan[-1], case["zdd"], case["blocks"] * case["block"],
+                        0.001)  # fmt: skip
         if s[ps.S_COST] < best[1]:
             best = (plan, float(s[ps.S_COST]))
     return best
@@ -157,7 +161,7 @@ def _search(case: dict, warm: tuple[int, ...], budget: int) -> tuple[tuple[int, 
     while s[ctl_at] != ps.MODE_DONE:
         ps.search_slice(case["model"], case["inv_mass"], case["wk"], case["kw"], s, levels_at,
                         digits_at, best_at, ctl_at, n, case["levels"], case["step"],
-                        case["block"], case["tail"], case["zdd"], 0, case["lag"], 0.001,
+                        case["block"], case["kt"], case["zdd"], 0, case["lag"], 0.001,
                         budget)  # fmt: skip
         calls += 1
     plan = tuple(int(v) for v in s[best_at : best_at + n])
@@ -186,7 +190,7 @@ def test_search_prunes_below_the_brute_force_work() -> None:
     best_plan, _ = _brute_force(case)
     # Warm-started from the optimum, branch and bound skips most of the walk.
     _, _, calls = _search(case, warm=best_plan, budget=case["block"])
-    worst = ps.search_steps_worst(3, 4, case["block"], case["tail"])
+    worst = ps.search_steps_worst(3, 4, case["block"], case["tail"] // 5)
     assert calls * case["block"] < 0.8 * worst
 
 
@@ -308,3 +312,24 @@ def test_mpc_falling_back_rides_as_the_better_end_constant(
     assert min(constants, key=constants.__getitem__) == better_a
     # The first second is played held, before the comparison may decide.
     assert law == pytest.approx(constants[better_a], rel=0.01)
+
+
+@pytest.mark.parametrize("current_a", [0.0, 1.0, 2.0])
+@pytest.mark.parametrize("inv_mass", [1.0 / 50.0, 1.0 / 110.0])
+def test_coarse_tail_scores_as_the_fine_integration(current_a: float, inv_mass: float) -> None:
+    # The 10 ms tail against the 1 ms integration of the same 470 ms: the score it ranks
+    # plans by, and where it leaves the seat, agree. The free seat is the hard case (the
+    # damper's tanh switches at each velocity reversal, which a 10 ms step smooths): its
+    # score reads up to 8 % low at 110 kg, the held seat's within 2 %.
+    case = _search_case(1, 2)
+    model, wk = case["model"], case["wk"][: -ps.TAIL_SIZE]
+    tail = 470
+    lag = case["lag"]
+    t = ps.tail_coefficients(wk, 1, tail_ticks=tail, stride=10, lag_step=lag)
+    zdd = 3.0 * np.sin(2 * np.pi * 2.3 * np.arange(tail) * 0.001 + 0.4)
+    fine = case["start"].copy()
+    ps.rollout(model, inv_mass, wk, 1, fine, 0, current_a, zdd, 0, tail, lag, 0.001)
+    coarse = case["start"].copy()
+    ps.rollout_tail(model, inv_mass, t, 0, coarse, 0, current_a, zdd, 0, 0.001)
+    assert coarse[ps.S_COST] == pytest.approx(fine[ps.S_COST], rel=0.08 if current_a == 0 else 0.02)
+    assert coarse[ps.S_Q] == pytest.approx(fine[ps.S_Q], abs=0.05 * np.max(np.abs(zdd)) / 40)
