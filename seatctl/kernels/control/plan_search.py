@@ -319,7 +319,7 @@ def search_slice(
 
     Parameters
     ----------
-    model, inv_mass, wk, kw, lag_step, h
+    model, inv_mass, wk, kw
         As for :func:`rollout`.
     s
         State vector holding the search's blocks.
@@ -337,6 +337,8 @@ def search_slice(
         Start of the held tail's coefficient block in ``wk`` (:func:`tail_coefficients`).
     zdd, z_at
         Predicted base acceleration per tick from where the plan starts.
+    lag_step, h
+        As for :func:`rollout`.
     budget
         Integration steps to spend before returning (one segment may overrun it).
     """
