@@ -42,7 +42,7 @@ from seatctl.kernels.watchdog import REASON_NAMES, new_watchdog_state
 #: Module-level integers in kernel files that are codes, not offsets (what a kind, a
 #: compensator variant or a trip reason is called inside the kernels).
 CODE_PREFIXES = ("KIND_", "COMP_", "REASON_")
-CODE_NAMES = {"_N_REASONS", "_NOISE_SEED_OFFSET"}
+CODE_NAMES = {"_N_REASONS", "_NOISE_SEED_OFFSET", "TAIL_STEP_COST"}  # counts and costs, not offsets
 #: How a function is marked as a kernel.
 KERNEL_DECORATORS = ("kernel", "jit.kernel", "inlined_kernel")
 
@@ -135,8 +135,9 @@ def test_layout_sizes_match_the_vectors_the_code_allocates() -> None:
     assert RING_START == reference.STATE_SIZE + 7
     assert COEF_SIZE == mass_estimate.COEF_SIZE + passive_gate.COEF_SIZE + 5 + mpc.COEF_SIZE
     # The predictive law's blocks, as they were numbered by hand before the declaration.
-    assert (mpc.O_RING, mpc.K_STATE_SIZE, mpc.K_AR, mpc.SCALARS) == (13, 22, 23, 13)
-    assert mpc.COEF_SIZE == 23 + base_predictor.COEF_SIZE == 31
+    assert (mpc.O_RING, mpc.K_STATE_SIZE, mpc.K_TAIL, mpc.SCALARS) == (13, 22, 23, 14)
+    assert mpc.K_AR == mpc.K_TAIL + plan_search.TAIL_SIZE == 23 + 94
+    assert mpc.COEF_SIZE == mpc.K_AR + base_predictor.COEF_SIZE == 125
     assert (plan_search.S_WK, plan_search.S_COST, plan_search.LEVEL_SIZE) == (3, 9, 10)
     assert (base_predictor.GATE_COUNT, base_predictor.AR_COEF) == (5, 6)
 

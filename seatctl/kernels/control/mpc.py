@@ -20,10 +20,14 @@ is driven by its own commands, so a watchdog cut has to be told (:func:`mpc_outp
 
 A gate falls back to the best constant behaviour when the road is not predictable: the
 AR model scores its own forecasts ``gate_steps`` ahead, and while the error's mean
-square exceeds ``gate_off`` times the signal's the law plays the passive gate's choice
-(the free seat or the held one, :mod:`seatctl.kernels.control.passive_gate`) instead of its plan;
-it returns to the plan below ``gate_on`` (a hysteresis, so that a ratio near the
-threshold does not toggle the law every block).
+square exceeds ``gate_off`` times the signal's the law plays a constant instead of its
+plan; it returns to the plan below ``gate_on`` (a hysteresis, so that a ratio near the
+threshold does not toggle the law every block). The constant is the better of the two
+the search itself chooses between, the free seat (0 A) or the held one (I_max), judged
+by :func:`mpc_fallback_current` on the running Wk-weighted mean squares of the law's
+model of the free seat and of the base (the held seat all but follows the base). Not the
+passive gate's ramp: its intermediate currents ride worse than either end, and its
+thresholds are set for ``abcc``.
 
 The kernels work on a block of the controller's state starting at ``at`` and on the
 coefficients ``c[k:]`` laid out by :func:`mpc_coefficients`; they allocate nothing.
@@ -47,6 +51,7 @@ from seatctl.kernels.control.base_predictor import (
     base_predictor_state_size,
 )
 from seatctl.kernels.control.mass_estimate import biquad_step
+from seatctl.kernels.control.passive_gate import C_HIGH_PASS, passive_gate_coefficients
 from seatctl.kernels.control.plan_search import (
     LEVEL_SIZE,
     MODE_DONE,
@@ -56,9 +61,12 @@ from seatctl.kernels.control.plan_search import (
     S_Q,
     S_QD,
     S_WK,
+    T_STEPS,
+    TAIL_SIZE,
     rollout,
     search_slice,
     search_steps_worst,
+    tail_coefficients,
 )
 from seatctl.kernels.jit import kernel
 from seatctl.kernels.layout import declare_layout
@@ -91,6 +99,7 @@ _COEF = declare_layout(
     ("forecast", 1),
     ("ar_at", 1),
     ("state_size", 1),
+    ("tail", TAIL_SIZE),
     ("ar", AR_COEF_SIZE),
 )
 K_BLOCK_TICKS = _COEF["block_ticks"]
@@ -116,6 +125,7 @@ O_ZDD = _COEF["zdd"]
 O_FORECAST = _COEF["forecast"]
 O_AR = _COEF["ar_at"]
 K_STATE_SIZE = _COEF["state_size"]
+K_TAIL = _COEF["tail"]
 K_AR = _COEF["ar"]
 COEF_SIZE = _COEF.size
 
@@ -130,6 +140,7 @@ _STATE = declare_layout(
     ("block_current", 1),
     ("wk_now", 6),  # three biquads, two states each
     ("started", 1),
+    ("fallback_free", 1),  # 1: the fallback is the free seat (0 A), 0: the held one
 )
 PHASE = _STATE["phase"]
 I_MODEL = _STATE["i_model"]
@@ -139,7 +150,11 @@ ACTIVE = _STATE["active"]
 BLOCK_CURRENT = _STATE["block_current"]
 WK_NOW = _STATE["wk_now"]
 STARTED = _STATE["started"]
+FALLBACK_FREE = _STATE["fallback_free"]
 SCALARS = _STATE.size
+
+#: Half-width of the fallback's hysteresis on the free/held r.m.s. ratio.
+FALLBACK_HYSTERESIS = 0.02
 
 
 def mpc_coefficients(
@@ -150,6 +165,7 @@ def mpc_coefficients(
     blocks: int,
     levels: int,
     horizon_s: float,
+    tail_step_s: float,
     steps_per_tick: int,
     delay_s: float,
     lag_s: float,
@@ -174,6 +190,8 @@ def mpc_coefficients(
         Blocks per plan; currents per block, evenly spaced from 0 to ``i_max_a``.
     horizon_s
         How far the score looks past the moment the plan reaches the coil [s].
+    tail_step_s
+        Integration step over the held tail of the horizon [s] (whole ticks).
     steps_per_tick
         Model steps the search may take per tick; 0: enough for the whole walk without
         pruning. Below that, a walk cut short plays the best plan found so far (the
@@ -195,6 +213,14 @@ def mpc_coefficients(
     block = max(int(round(block_s / period_s)), 1)
     delay = int(round(delay_s / period_s))
     tail = max(int(round(horizon_s / period_s)) - blocks * block, 1)
+    stride = max(int(round(tail_step_s / period_s)), 1)
+    # The Wk biquads are the passive gate's, which mpc_step is handed at run time.
+    wk = passive_gate_coefficients(
+        period_s=period_s, enabled=True, window_s=1.0, decide_s=0.0, ratio_start=1.0, ratio_end=0.5
+    )
+    lag_step = 1.0 - math.exp(-period_s / lag_s) if lag_s > 0.0 else 1.0
+    tail_c = tail_coefficients(wk, C_HIGH_PASS, tail_ticks=tail, stride=stride, lag_step=lag_step)
+    tail = int(tail_c[T_STEPS]) * stride  # whole coarse steps
     prefix = delay + block
     total = prefix + blocks * block + tail
     forecast = -(-total // block) + 2
@@ -204,11 +230,11 @@ def mpc_coefficients(
     c[K_LEVELS] = levels
     c[K_TAIL_TICKS] = tail
     c[K_DELAY_TICKS] = delay
-    c[K_LAG_STEP] = 1.0 - math.exp(-period_s / lag_s) if lag_s > 0.0 else 1.0
+    c[K_LAG_STEP] = lag_step
     c[K_PERIOD] = period_s
     # The whole walk without pruning fits in one block's ticks; the boundary tick also
     # forecasts and integrates the prefix.
-    worst = -(-search_steps_worst(blocks, levels, block, tail) // block)
+    worst = -(-search_steps_worst(blocks, levels, block, int(tail_c[T_STEPS])) // block)
     c[K_BUDGET] = worst if steps_per_tick <= 0 else min(steps_per_tick, worst)
     c[K_GATE_OFF] = gate_ratio
     c[K_GATE_ON] = 0.9 * gate_ratio
@@ -225,6 +251,7 @@ def mpc_coefficients(
         gate_steps=max(int(round(gate_horizon_s / block_samples)), 1),
         gate_alpha=min(1.0, block_samples / gate_window_s),
     )
+    c[K_TAIL:K_AR] = tail_c
     c[K_AR:] = ar
     o = SCALARS
     c[O_RING] = o
@@ -270,6 +297,42 @@ def mpc_output_cut(c: NDArray[np.float64], k: int, state: NDArray[np.float64], a
         pos = int(state[at + CMD_POS])
         last = pos - 1 if pos > 0 else delay - 1
         state[at + int(c[k + O_RING]) + last] = 0.0
+
+
+@kernel
+def mpc_fallback_current(
+    state: NDArray[np.float64],
+    at: int,
+    ms_free: float,
+    ms_held: float,
+    is_decided: bool,
+    i_max_a: float,
+) -> float:
+    """The constant the law falls back to [A]: 0 where the free seat rides better, else I_max.
+
+    Parameters
+    ----------
+    state, at
+        Controller state and the start of the law's block (the choice is kept there).
+    ms_free, ms_held
+        Running mean squares of the Wk-weighted acceleration of the model free seat and
+        of the held seat (the base) [(m/s^2)^2].
+    is_decided
+        False while those means are too young to judge (the held seat is played then).
+    i_max_a
+        The held seat's current [A].
+    """
+    if not (is_decided and ms_held > 0.0 and math.isfinite(ms_free)):
+        state[at + FALLBACK_FREE] = 0.0
+        return i_max_a
+    # Mean squares compared against the squared ratio band: no square root per tick.
+    low = (1.0 - FALLBACK_HYSTERESIS) ** 2
+    high = (1.0 + FALLBACK_HYSTERESIS) ** 2
+    if ms_free < low * ms_held:
+        state[at + FALLBACK_FREE] = 1.0
+    elif ms_free > high * ms_held:
+        state[at + FALLBACK_FREE] = 0.0
+    return 0.0 if state[at + FALLBACK_FREE] != 0.0 else i_max_a
 
 
 @kernel
@@ -428,7 +491,7 @@ def mpc_step(
             int(c[k + K_LEVELS]),
             level_step,
             block,
-            int(c[k + K_TAIL_TICKS]),
+            k + K_TAIL,
             state,
             at + int(c[k + O_ZDD]) + int(c[k + K_PREFIX_TICKS]),
             c[k + K_LAG_STEP],
