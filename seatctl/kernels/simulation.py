@@ -327,38 +327,66 @@ def simulate_trace(
     )
 
 
-@dataclass(frozen=True, slots=True)
 class SimulationResult:
     """A simulated run: its trace, the seat metrics and the excitation's own metrics.
 
     Metrics are computed on the channels as the sensors measured them, as on a rig and as
-    ``seatctl run`` computes them; the trace also keeps the true values for plots.
+    ``seatctl run`` computes them; the trace also keeps the true values for plots. The
+    base's metrics are computed when first asked for: compare, campaigns and tuning never
+    read them, and they cost a fifth of a simulation's metrics.
+
+    Parameters
+    ----------
+    trace
+        The run's channels.
+    metrics
+        The seat's metrics.
+    config
+        The configuration that ran (the metrics window of the base's metrics).
     """
 
-    trace: SimulationTrace
-    metrics: Metrics
-    base: Metrics
+    __slots__ = ("_base", "_config", "metrics", "trace")
+
+    def __init__(self, trace: SimulationTrace, metrics: Metrics, config: Config) -> None:
+        self.trace = trace
+        self.metrics = metrics
+        self._config = config
+        self._base: Metrics | None = None
+
+    @property
+    def base(self) -> Metrics:
+        """The base (excitation) acceleration's own metrics."""
+        if self._base is None:
+            self._base = base_trace_metrics(self.trace, self._config)
+        return self._base
 
 
 def trace_metrics(trace: SimulationTrace, config: Config) -> tuple[Metrics, Metrics]:
     """docs/design.md 11 metrics of a trace (seat vs. base) and of its base motion alone."""
-    fs = 1.0 / trace.period_s
-    seat = compute_metrics(
+    return seat_trace_metrics(trace, config), base_trace_metrics(trace, config)
+
+
+def seat_trace_metrics(trace: SimulationTrace, config: Config) -> Metrics:
+    """docs/design.md 11 metrics of a trace's seat, against its base."""
+    return compute_metrics(
         trace.channel("acc_seat_meas"),
-        fs,
+        1.0 / trace.period_s,
         acc_base=trace.channel("acc_base_meas"),
         rel_disp=trace.channel("rel_disp_meas"),
         current=trace.channel("i_cmd"),
         skip_s=evaluation_skip_s(config),
         mtvv_window_s=config.metrics.mtvv_window_s,
     )
-    base = base_metrics(
+
+
+def base_trace_metrics(trace: SimulationTrace, config: Config) -> Metrics:
+    """The metrics of a trace's base (excitation) acceleration on its own."""
+    return base_metrics(
         trace.channel("acc_base_meas"),
-        fs,
+        1.0 / trace.period_s,
         skip_s=evaluation_skip_s(config),
         mtvv_window_s=config.metrics.mtvv_window_s,
     )
-    return seat, base
 
 
 def simulate(
@@ -377,9 +405,10 @@ def simulate(
     """
     trace = simulate_trace(config, ideal_sensors=ideal_sensors, motion=motion)
     try:
-        seat, base = trace_metrics(trace, config)
+        seat = seat_trace_metrics(trace, config)
     except ValueError as exc:
         raise UsageError(
             f"{exc}: run longer (--duration, excitation.duration_s) or skip less (metrics.skip_s)"
         ) from exc
-    return SimulationResult(trace=trace, metrics=seat, base=base)
+    # The base's window is the seat's, so what could refuse it has refused already.
+    return SimulationResult(trace, seat, config)
