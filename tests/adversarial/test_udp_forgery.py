@@ -182,11 +182,23 @@ def test_one_datagram_far_ahead_neither_silences_the_stream_nor_moves_the_counte
     assert seq.max() < attacks[-1] + 10 * RUN_S * 1000  # no forged number was ever a sample
     for at in attacks:
         i = _first_row_after(seq, at)
-        trips = _trips_starting(rows["latched"], i, i + AFTER_TICKS)
-        assert trips == 0, f"the watchdog tripped after the datagram at seq {at}"
-        # The real stream went on: the samples after the attack are the target's next ones.
-        fresh_seq = seq[i : i + AFTER_TICKS][rows["fresh"][i : i + AFTER_TICKS] > 0]
+        # The real stream went on: the samples after the attack are the target's next ones,
+        # nearly every tick. (The old code refused about 50 of the next 100 and tripped
+        # stale; a trip alone is not the test, since a loaded host may stall the loop.)
+        fresh = rows["fresh"][i : i + AFTER_TICKS] > 0
+        fresh_seq = seq[i : i + AFTER_TICKS][fresh]
+        assert fresh_seq.size, f"no fresh sample after the datagram at seq {at}"
         assert fresh_seq[0] <= at + 5 and np.all(np.diff(fresh_seq) > 0)
+        assert np.count_nonzero(fresh) >= 0.8 * AFTER_TICKS, (
+            f"the stream thinned after the datagram at seq {at}: "
+            f"{np.count_nonzero(fresh)} fresh of {AFTER_TICKS}"
+        )
+    if result["watchdog_trips"]["stall"] == 0 and counters["read_timeouts"] == 0:
+        # On a host that kept its pace, the attack leaves no trip at all either.
+        for at in attacks:
+            i = _first_row_after(seq, at)
+            trips = _trips_starting(rows["latched"], i, i + AFTER_TICKS)
+            assert trips == 0, f"the watchdog tripped after the datagram at seq {at}"
 
 
 class Forger:
