@@ -60,14 +60,15 @@ def test_env_example_sets_the_loop_thread_keys() -> None:
 
 
 @pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze missing")
-def test_systemd_analyze_verify_is_clean(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", ["seatctl.service", "seatctl-scope.service"])
+def test_systemd_analyze_verify_is_clean(tmp_path: Path, name: str) -> None:
     # verify checks that ExecStart exists; point it at this environment's executable,
     # which is what an installed /usr/local/bin/seatctl is.
     here = shutil.which("seatctl") or str(Path(sys.executable).with_name("seatctl"))
     if not Path(here).exists():
         pytest.skip("no seatctl executable installed")
-    unit = tmp_path / "seatctl.service"
-    unit.write_text(UNIT.read_text().replace("/usr/local/bin/seatctl", here))
+    unit = tmp_path / name
+    unit.write_text(UNIT.with_name(name).read_text().replace("/usr/local/bin/seatctl", here))
     proc = subprocess.run(
         ["systemd-analyze", "verify", str(unit)],
         capture_output=True,
