@@ -11,16 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import numpy as np
-from test_udp_forgery import (
-    AFTER_TICKS,
-    RUN_S,
-    _first_row_after,
-    _rows,
-    _sleep_until,
-    _trips_starting,
-    link,
-)
+from test_udp_forgery import _assert_the_stream_went_on, _rows, _sleep_until, link
 
 from drivers.sequence import RESYNC_RUN
 from drivers.udp_protocol import SensorPacket, pack_sensor
@@ -52,11 +43,4 @@ def test_a_burst_of_forged_consecutive_datagrams_neither_silences_the_stream_nor
     assert counters["reject_seq_jump"] == RESYNC_RUN * len(attacks)
     assert counters["reject_sequence"] == 0
     assert timing["missed_slots"] < 100_000  # the believed burst: about 2**30 per attack
-    rows = _rows(s.record)
-    seq = rows["seq"]
-    assert seq.max() < attacks[-1] + 10 * RUN_S * 1000  # no forged number was ever a sample
-    for at in attacks:
-        i = _first_row_after(seq, at)
-        assert _trips_starting(rows["latched"], i, i + AFTER_TICKS) == 0
-        fresh_seq = seq[i : i + AFTER_TICKS][rows["fresh"][i : i + AFTER_TICKS] > 0]
-        assert fresh_seq[0] <= at + 5 and np.all(np.diff(fresh_seq) > 0)
+    _assert_the_stream_went_on(result, _rows(s.record), attacks)

@@ -177,28 +177,35 @@ def test_one_datagram_far_ahead_neither_silences_the_stream_nor_moves_the_counte
     # it as not advancing (about 50 packets per attack).
     assert counters["reject_sequence"] == 0
     assert timing["missed_slots"] < 100_000  # the old code: about 2**30 per attack
-    rows = _rows(s.record)
+    _assert_the_stream_went_on(result, _rows(s.record), attacks)
+
+
+def _assert_the_stream_went_on(
+    result: dict[str, Any], rows: dict[str, npt.NDArray[np.float64]], attacks: list[int]
+) -> None:
+    """After each attack (the target's seq when it was sent) the loop took the target's
+    next samples, nearly every tick, and no forged number became a sample; on a host that
+    kept its pace, no trip followed either."""
     seq = rows["seq"]
     assert seq.max() < attacks[-1] + 10 * RUN_S * 1000  # no forged number was ever a sample
     for at in attacks:
         i = _first_row_after(seq, at)
-        # The real stream went on: the samples after the attack are the target's next ones,
-        # nearly every tick. (The old code refused about 50 of the next 100 and tripped
-        # stale; a trip alone is not the test, since a loaded host may stall the loop.)
+        # The old code refused about 50 of the next 100 samples and tripped stale; a trip
+        # alone is not the test, since a loaded host may stall the loop by itself.
         fresh = rows["fresh"][i : i + AFTER_TICKS] > 0
         fresh_seq = seq[i : i + AFTER_TICKS][fresh]
-        assert fresh_seq.size, f"no fresh sample after the datagram at seq {at}"
+        assert fresh_seq.size, f"no fresh sample after the attack at seq {at}"
         assert fresh_seq[0] <= at + 5 and np.all(np.diff(fresh_seq) > 0)
         assert np.count_nonzero(fresh) >= 0.8 * AFTER_TICKS, (
-            f"the stream thinned after the datagram at seq {at}: "
+            f"the stream thinned after the attack at seq {at}: "
             f"{np.count_nonzero(fresh)} fresh of {AFTER_TICKS}"
         )
+    counters = result["backend_counters"]
     if result["watchdog_trips"]["stall"] == 0 and counters["read_timeouts"] == 0:
-        # On a host that kept its pace, the attack leaves no trip at all either.
         for at in attacks:
             i = _first_row_after(seq, at)
             trips = _trips_starting(rows["latched"], i, i + AFTER_TICKS)
-            assert trips == 0, f"the watchdog tripped after the datagram at seq {at}"
+            assert trips == 0, f"the watchdog tripped after the attack at seq {at}"
 
 
 class Forger:

@@ -35,19 +35,54 @@ def _run_has_backend_option() -> bool:
     return out.returncode == 0 and "--backend" in out.stdout
 
 
+# The same case on the virtual clock under other sensor-noise draws. On EM3 abcc's lock
+# timing is bimodal: noise seed 1 alone moves RMS_rd by -36 % and the mean current by +6 %
+# against the derived seed, so a real-time run is judged against the spread of those draws
+# (widened by TOLERANCE), not against one draw: the link must perturb the loop no more
+# than sensor noise does.
+NOISE_SEEDS = (-1, 1, 2, 3, 4, 5)
+
+
 @pytest.mark.slow
 def test_closed_loop_over_udp_matches_the_virtual_clock_simulation(tmp_path: Path) -> None:
     if not _run_has_backend_option():
         pytest.skip("`seatctl run --backend` is not available in this checkout yet")
+    band = _virtual_band()
     # This VM has no real-time kernel: if the host or the fake lost slots to the
     # hypervisor, the dynamics were perturbed by the machine, not by the link. Such a run
     # may be repeated once; a miss without lost slots, or a second miss, fails.
-    first = _closed_loop_attempt(tmp_path / "first")
+    first = _closed_loop_attempt(tmp_path / "first", band)
     if first.ok or not first.lost_slots:
         first.check()
         return
     print(f"\nfirst attempt lost slots ({first.lost_slots}); repeating once")
-    _closed_loop_attempt(tmp_path / "second").check()
+    _closed_loop_attempt(tmp_path / "second", band).check()
+
+
+Band = dict[str, tuple[float, float]]
+
+
+def _virtual_band() -> Band:
+    """Each metric's range over the virtual-clock runs of ``NOISE_SEEDS``."""
+    runs = []
+    for seed in NOISE_SEEDS:
+        sim = subprocess.run(
+            _seatctl("run", "--config", str(RIG), "--backend", "sim", "--clock", "virtual",
+                     "--pacing", "clock", *CASE, "--set", f"sensors.seed={seed}",
+                     "--duration", "30", "--json"),
+            cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert sim.returncode == 0, sim.stderr[-3000:]
+        runs.append(json.loads(sim.stdout))
+    return {k: (min(r[k] for r in runs), max(r[k] for r in runs)) for k in METRICS}
+
+
+def _outside(value: float, lo: float, hi: float) -> float:
+    """Relative distance of ``value`` outside ``[lo, hi]`` (0 inside)."""
+    if value < lo:
+        return (value - lo) / lo
+    if value > hi:
+        return (value - hi) / hi
+    return 0.0
 
 
 class _Attempt:
@@ -61,10 +96,10 @@ class _Attempt:
 
     def check(self) -> None:
         for k, e in self.errors.items():
-            assert abs(e) <= TOLERANCE, f"{k}: {e * 100:+.2f} %"
+            assert abs(e) <= TOLERANCE, f"{k}: {e * 100:+.2f} % outside the noise draws' range"
 
 
-def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
+def _closed_loop_attempt(tmp_path: Path, band: Band) -> _Attempt:
     tmp_path.mkdir(parents=True, exist_ok=True)
     link = loopback_link_args()
     status = tmp_path / "fake.jsonl"
@@ -76,12 +111,7 @@ def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
                      "--duration", "30", "--json"),
             cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
         assert run.returncode == 0, run.stderr[-3000:]
-    sim = subprocess.run(
-        _seatctl("run", "--config", str(RIG), "--backend", "sim", "--clock", "virtual",
-                 "--pacing", "clock", *CASE, "--duration", "30", "--json"),
-        cwd=REPO, capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert sim.returncode == 0, sim.stderr[-3000:]
-    real, virtual = json.loads(run.stdout), json.loads(sim.stdout)
+    real = json.loads(run.stdout)
     events = [json.loads(line) for line in status.read_text().splitlines()]
     summary = events[-1]
     assert summary["event"] == "summary"
@@ -93,10 +123,12 @@ def _closed_loop_attempt(tmp_path: Path) -> _Attempt:
     assert real["final_current_a"] == 0.0 and not real["amplifier_enabled_at_exit"]
     assert any(e["event"] == "applied" and e["current_a"] == 0.0 and e["cause"] == "disabled"
                for e in events)  # fmt: skip
-    errors = {k: (real[k] - virtual[k]) / virtual[k] for k in METRICS}
-    print("\nUDP closed loop vs virtual clock:")
+    errors = {k: _outside(real[k], *band[k]) for k in METRICS}
+    print("\nUDP closed loop vs the virtual clock's noise draws:")
     for k in METRICS:
-        print(f"  {k:<8} udp {real[k]:.5g}  virtual {virtual[k]:.5g}  {errors[k] * 100:+.2f} %")
+        lo, hi = band[k]
+        print(f"  {k:<8} udp {real[k]:.5g}  virtual {lo:.5g} .. {hi:.5g}  "
+              f"outside {errors[k] * 100:+.2f} %")  # fmt: skip
     print(f"  host trips {real['watchdog_trips']}, counters {real['backend_counters']}")
     print(
         f"  fake skipped slots {summary['skipped_slots']}, max late {summary['max_late_s']:.4f} s"
