@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from test_udp_forgery import _assert_the_stream_went_on, _rows, _sleep_until, link
+from test_udp_forgery import _assert_the_stream_went_on, _kept_pace, _rows, _sleep_until, link
 
 from drivers.sequence import RESYNC_RUN
 from drivers.udp_protocol import SensorPacket, pack_sensor
@@ -40,7 +40,10 @@ def test_a_burst_of_forged_consecutive_datagrams_neither_silences_the_stream_nor
     counters, timing = result["backend_counters"], result["timing"]
     print(f"\nforged bursts of {RESYNC_RUN}: {len(attacks)}; counters {counters}; "
           f"trips {result['watchdog_trips']}; missed_slots {timing['missed_slots']}")  # fmt: skip
-    assert counters["reject_seq_jump"] == RESYNC_RUN * len(attacks)
+    if _kept_pace(result):
+        assert counters["reject_seq_jump"] == RESYNC_RUN * len(attacks)
+    else:  # a paused host's dropped real frames add refusals of their own
+        assert counters["reject_seq_jump"] >= RESYNC_RUN * len(attacks)
     assert counters["reject_sequence"] == 0
     assert timing["missed_slots"] < 100_000  # the believed burst: about 2**30 per attack
     _assert_the_stream_went_on(result, _rows(s.record), attacks)

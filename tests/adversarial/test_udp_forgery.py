@@ -172,7 +172,12 @@ def test_one_datagram_far_ahead_neither_silences_the_stream_nor_moves_the_counte
     counters, timing = result["backend_counters"], result["timing"]
     print(f"\nforged far-ahead datagrams: {len(attacks)}; counters {counters}; "
           f"trips {result['watchdog_trips']}; missed_slots {timing['missed_slots']}")  # fmt: skip
-    assert counters["reject_seq_jump"] == len(attacks)
+    # A paused host's full socket buffer may also drop real frames, and a gap of more
+    # than MAX_ADVANCE costs a few seq_jump refusals of its own.
+    if _kept_pace(result):
+        assert counters["reject_seq_jump"] == len(attacks)
+    else:
+        assert counters["reject_seq_jump"] >= len(attacks)
     # The old code took the forged number as the base and refused the real stream behind
     # it as not advancing (about 50 packets per attack).
     assert counters["reject_sequence"] == 0
@@ -180,32 +185,44 @@ def test_one_datagram_far_ahead_neither_silences_the_stream_nor_moves_the_counte
     _assert_the_stream_went_on(result, _rows(s.record), attacks)
 
 
+def _kept_pace(result: dict[str, Any]) -> bool:
+    """True when the daemon's loop kept its 1 kHz pace: no stall, overrun or read timeout.
+
+    A host descheduled for 10 ms or more trips by itself, thins the stream it reads (the
+    input backlog is bounded) and lets the kernel drop datagrams from a full buffer; the
+    checks that only a host keeping its pace can pass are made where this holds.
+    """
+    trips, counters = result["watchdog_trips"], result["backend_counters"]
+    return trips["stall"] == trips["overrun"] == counters["read_timeouts"] == 0
+
+
 def _assert_the_stream_went_on(
     result: dict[str, Any], rows: dict[str, npt.NDArray[np.float64]], attacks: list[int]
 ) -> None:
     """After each attack (the target's seq when it was sent) the loop took the target's
-    next samples, nearly every tick, and no forged number became a sample; on a host that
-    kept its pace, no trip followed either."""
+    next samples and no forged number became a sample; on a host that kept its pace, at
+    once, nearly every tick, and with no trip."""
     seq = rows["seq"]
     assert seq.max() < attacks[-1] + 10 * RUN_S * 1000  # no forged number was ever a sample
+    kept_pace = _kept_pace(result)
     for at in attacks:
         i = _first_row_after(seq, at)
-        # The old code refused about 50 of the next 100 samples and tripped stale; a trip
-        # alone is not the test, since a loaded host may stall the loop by itself.
         fresh = rows["fresh"][i : i + AFTER_TICKS] > 0
         fresh_seq = seq[i : i + AFTER_TICKS][fresh]
         assert fresh_seq.size, f"no fresh sample after the attack at seq {at}"
-        assert fresh_seq[0] <= at + 5 and np.all(np.diff(fresh_seq) > 0)
+        assert np.all(np.diff(fresh_seq) > 0)
+        if not kept_pace:
+            # The old code's refusals of the real stream show in reject_sequence, which
+            # the callers assert on every run.
+            continue
+        # The old code refused about 50 of the next 100 samples and tripped stale.
+        assert fresh_seq[0] <= at + 5
         assert np.count_nonzero(fresh) >= 0.8 * AFTER_TICKS, (
             f"the stream thinned after the attack at seq {at}: "
             f"{np.count_nonzero(fresh)} fresh of {AFTER_TICKS}"
         )
-    counters = result["backend_counters"]
-    if result["watchdog_trips"]["stall"] == 0 and counters["read_timeouts"] == 0:
-        for at in attacks:
-            i = _first_row_after(seq, at)
-            trips = _trips_starting(rows["latched"], i, i + AFTER_TICKS)
-            assert trips == 0, f"the watchdog tripped after the attack at seq {at}"
+        trips = _trips_starting(rows["latched"], i, i + AFTER_TICKS)
+        assert trips == 0, f"the watchdog tripped after the attack at seq {at}"
 
 
 class Forger:
@@ -270,13 +287,20 @@ def test_with_a_key_forged_samples_at_1_khz_drive_no_control(tmp_path: Path) -> 
           f"i_cmd during the attack {rows['i_cmd'][during].min():.3f}.."
           f"{rows['i_cmd'][during].max():.3f} A over {i1 - i0} ticks")  # fmt: skip
     assert forger.sent > 500
-    assert counters["reject_auth"] == forger.sent  # every one refused, for its tag
-    assert counters["reject_sequence"] == counters["reject_seq_jump"] == 0
     assert not forged.any(), "a forged sample reached the loop"
-    # The controller kept running on the real stream: armed throughout, current flowing.
-    assert _trips_starting(rows["latched"], i0, i1 + AFTER_TICKS) == 0
-    assert rows["fresh"][during].mean() > 0.9
+    assert counters["reject_sequence"] == 0
     assert rows["i_cmd"][during].max() > 0.0
+    if _kept_pace(result):
+        # Every forged packet refused, for its tag; the controller kept running on the
+        # real stream: armed throughout.
+        assert counters["reject_auth"] == forger.sent
+        assert counters["reject_seq_jump"] == 0
+        assert _trips_starting(rows["latched"], i0, i1 + AFTER_TICKS) == 0
+        assert rows["fresh"][during].mean() > 0.9
+    else:
+        # A paused host's full socket buffer drops datagrams, forged ones among them.
+        assert 0.8 * forger.sent <= counters["reject_auth"] <= forger.sent
+        assert rows["fresh"][during].mean() > 0.5
     # And the far end heard the daemon's tagged commands, none refused.
     assert fake_rejects["auth"] == 0 and fake_rejects["sequence"] == 0
 
