@@ -232,7 +232,7 @@ class ControllerConfig:
     mpc_blocks: int = fld(3, lo=1, hi=10, doc="mpc: blocks per plan")
     mpc_levels: int = fld(5, lo=2, hi=5, doc="mpc: currents per block, 0 to I_max evenly")
     mpc_horizon_s: float = fld(
-        0.50, lo=0.01, hi=2.0, doc="mpc: how far the score looks past the plan reaching the coil"
+        0.70, lo=0.01, hi=2.0, doc="mpc: how far the score looks past the plan reaching the coil"
     )
     mpc_tail_step_s: float = fld(
         0.010, lo=0.001, hi=0.05, doc="mpc: integration step over the held tail of the horizon"
@@ -244,7 +244,7 @@ class ControllerConfig:
         doc="mpc: model steps its search may take per tick; 0 = enough for the whole walk",
     )
     mpc_ar_order: int = fld(24, lo=1, hi=64, doc="mpc: order of the road's AR model")
-    mpc_ar_window_s: float = fld(10.0, lo=0.5, hi=120.0, doc="mpc: AR least-squares window")
+    mpc_ar_window_s: float = fld(20.0, lo=0.5, hi=120.0, doc="mpc: AR least-squares window")
     mpc_ar_refit_s: float = fld(0.5, lo=0.01, hi=60.0, doc="mpc: AR refit period")
     mpc_gate_horizon_s: float = fld(
         0.10, lo=0.0, lo_open=True, hi=2.0, doc="mpc: how far ahead the AR model scores itself"

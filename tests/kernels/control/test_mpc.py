@@ -35,6 +35,7 @@ from seatctl.kernels.control.params import RECORD_SIZE, controller_params, contr
 from seatctl.kernels.control.passive_gate import passive_gate_coefficients
 from seatctl.kernels.model.plant import plant_params
 from seatctl.kernels.simulation import simulate
+from seatctl.studies.comparison import CONSTANT_CURRENTS_A
 
 
 def _predictor(order: int, gate_steps: int = 10) -> tuple[np.ndarray, np.ndarray]:
@@ -272,7 +273,7 @@ def test_real_time_daemon_runs_mpc_to_the_end_and_leaves_no_current() -> None:
 
 @pytest.mark.slow
 def test_mpc_beats_the_best_constant_current_on_em3() -> None:
-    # Seed 3 was not used for tuning (seed 1 was). The claim is 2 %; 1 % here.
+    # Seed 3 was not used for tuning (seed 1 was); the claim is 2 % (measured 2.2 %).
     base = ["excitation.name=em3", "excitation.duration_s=60", "excitation.seed=3"]
     law = simulate(load_config(None, [*base, "controller.name=mpc"])).metrics.fw_rms
     constants = [
@@ -281,9 +282,9 @@ def test_mpc_beats_the_best_constant_current_on_em3() -> None:
                 None, [*base, "controller.name=passive", f"controller.passive_current_a={i}"]
             )
         ).metrics.fw_rms
-        for i in (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
+        for i in CONSTANT_CURRENTS_A
     ]
-    assert law < 0.99 * min(constants)
+    assert law < 0.98 * min(constants)
 
 
 @pytest.mark.parametrize(
