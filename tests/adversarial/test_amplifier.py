@@ -243,8 +243,38 @@ def _current_flows(log: EventLog) -> Callable[[], bool]:
     return check
 
 
+def _held_for_50_ms(rig: _Rig) -> Callable[[], bool]:
+    """The far end has carried 1.5 A for 50 ms: the host is armed and steady.
+
+    A loaded VM's own pauses can have the host's watchdog holding 0 A at any moment (a
+    stall trip and its re-arm); a fault injected then would be judged against the wrong
+    state, and a fixed wait after the first 1.5 A says nothing about it.
+    """
+
+    def check() -> bool:
+        changes = rig.log.of("applied")
+        return (
+            bool(changes)
+            and abs(rig.far.applied_a - COMMAND_A) <= ZERO_TOLERANCE_A
+            and time.monotonic() - changes[-1]["t"] > 0.05
+        )
+
+    return check
+
+
 def _applied_after(log: EventLog, t: float) -> list[dict[str, Any]]:
     return [e for e in log.of("applied") if e["t"] >= t]
+
+
+def _host_answer(after: list[dict[str, Any]]) -> dict[str, Any]:
+    """The first change at the far end that the host made, not the far end's heartbeat.
+
+    A host descheduled for more than the far end's 50 ms heartbeat lets the far end drop
+    to 0 A on its own first; the host's answer (0 A with E/S low) follows when it runs.
+    """
+    host = [e for e in after if e["cause"] != "heartbeat"]
+    assert host, f"no change at the far end came from the host: {after[:3]}"
+    return host[0]
 
 
 @pytest.mark.slow
@@ -270,22 +300,25 @@ def test_can_board_status_on_a_wrong_id_trips_and_holds_zero_amps() -> None:
 def test_can_board_status_that_stops_mid_run_trips_within_the_timeout() -> None:
     with _fake_far_end("can") as rig:
         daemon = _Daemon(rig, duration_s=4.0)
-        _wait_for(_current_flows(rig.log), "1.5 A at the board", daemon)
-        time.sleep(0.3)
+        _wait_for(_held_for_50_ms(rig), "1.5 A held at the board", daemon)
         t_cut = time.monotonic()
         rig.fake.codec.status_id = WRONG_STATUS_ID
         result = daemon.result()
         time.sleep(0.1)
     after = _applied_after(rig.log, t_cut)
     assert after, "the board kept 1.5 A to the end"
-    drop = after[0]
+    assert after[0]["current_a"] == 0.0, after[:3]
     # The host's next setpoint after the status went stale: 0 A with E/S low.
+    drop = _host_answer(after)
     assert drop["current_a"] == 0.0 and drop["cause"] == "disabled", after[:3]
     assert all(e["current_a"] == 0.0 for e in after), after[:5]  # held until the stop
     latency_s = drop["t"] - t_cut
-    print(f"\nCAN status cut -> 0 A at the board in {latency_s * 1e3:.1f} ms "
-          f"(timeout 10 ms; fake's own clock)")  # fmt: skip
-    assert latency_s < 0.5  # a 10x-loose guard; the figure is printed
+    # A 10x-loose guard (the figure is printed), moved only by pauses that were measured:
+    # the daemon's longest stall, and how late the board (a thread here) ever woke.
+    paused_s = result["timing"]["longest_stall_s"] + rig.fake.pacer.max_late_s
+    print(f"\nCAN status cut -> 0 A at the board in {latency_s * 1e3:.1f} ms (timeout "
+          f"10 ms; fake's own clock; measured pauses {paused_s * 1e3:.1f} ms)")  # fmt: skip
+    assert latency_s < 0.5 + paused_s
     assert result["watchdog_trips"]["amplifier"] >= 1
     assert result["backend_counters"]["amp_status_stale"] >= 1
 
@@ -318,24 +351,44 @@ def test_a_far_end_that_stops_hearing_the_host_trips_it(kind: str) -> None:
 def test_a_latched_watchdog_drives_es_low_at_the_far_end_until_it_rearms(kind: str) -> None:
     with _fake_far_end(kind) as rig:
         daemon = _Daemon(rig, duration_s=3.0)
-        _wait_for(_current_flows(rig.log), "1.5 A at the far end", daemon)
-        time.sleep(0.3)
-        # 20 ms of implausible samples (100 m/s^2, beyond the 50 m/s^2 limit): a trip, a
-        # latch, and after the fault the 20 clean ticks of the re-arm.
+        _wait_for(_held_for_50_ms(rig), "1.5 A held at the far end", daemon)
+        # Implausible samples (100 m/s^2, beyond the 50 m/s^2 limit): a trip, a latch, and
+        # after the fault the 20 clean ticks of the re-arm.
         measure = rig.far.measure
+        faulty: list[float] = []  # when the far end measured each implausible sample
+
+        def implausible() -> tuple[float, float, float, float]:
+            faulty.append(time.monotonic())
+            return (100.0, 0.0, 0.0, 0.0)
+
+        def host_latched_and_saw_the_fault() -> bool:
+            # Not a fixed 20 ms, which a far end descheduled with this test may spend
+            # sending nothing: the fault stays until the host answered with 0 A and the far
+            # end went on sending implausible samples after that answer (the ones queued
+            # while the host was stalled are thrown away, these are read).
+            changes = rig.log.of("applied")
+            if not changes or changes[-1]["current_a"] != 0.0:
+                return False
+            if changes[-1]["cause"] == "heartbeat":
+                return False  # the far end's own drop: the host has not answered yet
+            return sum(t > changes[-1]["t"] for t in faulty) >= 5
+
         t_fault = time.monotonic()
-        rig.far.measure = lambda: (100.0, 0.0, 0.0, 0.0)  # type: ignore[method-assign]
-        time.sleep(0.02)
-        rig.far.measure = measure  # type: ignore[method-assign]
+        rig.far.measure = implausible  # type: ignore[method-assign]
+        try:
+            _wait_for(host_latched_and_saw_the_fault, "0 A on implausible samples", daemon, 30.0)
+        finally:
+            rig.far.measure = measure  # type: ignore[method-assign]
         result = daemon.result()
     after = _applied_after(rig.log, t_fault)
     assert result["watchdog_trips"]["out_of_range"] >= 1
     assert after and after[0]["current_a"] == 0.0, after[:3]
     # Latched: 0 A with E/S low at the far end, not 0 A with the amplifier left enabled.
-    assert after[0]["cause"] == "disabled", after[:3]
+    latched = _host_answer(after)
+    assert latched["current_a"] == 0.0 and latched["cause"] == "disabled", after[:3]
     rearmed = [e for e in after if abs(e["current_a"] - COMMAND_A) <= ZERO_TOLERANCE_A]
     assert rearmed and rearmed[0]["cause"] == "command", after[:5]
-    held_s = rearmed[0]["t"] - after[0]["t"]
+    held_s = rearmed[0]["t"] - latched["t"]
     print(f"\n{kind}: E/S low for {held_s * 1e3:.1f} ms while latched, then 1.5 A again")
     # After the run the safe stop is the last word at the far end.
     assert after[-1]["current_a"] == 0.0 and after[-1]["cause"] == "disabled"

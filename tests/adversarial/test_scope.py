@@ -167,8 +167,15 @@ def test_stalled_and_killed_subscribers_change_nothing_for_the_daemon(tmp_path: 
         sub = subscribe(sock)
         assert sub is not None
         before = sub.published
-        time.sleep(0.5)
-        assert sub.published - before > 300  # the loop goes on at ~1 kHz
+        # The loop goes on: 300 more rows (0.3 s at 1 kHz) reach the new subscriber. Polled,
+        # not counted over a fixed 0.5 s that a descheduled daemon or test may spend off the
+        # CPU; 5 s covers a 2 s pause, and a loop the stalled subscribers block or slow
+        # below 60 Hz still misses it.
+        deadline = time.monotonic() + 5.0
+        while sub.published - before <= 300 and daemon.proc.poll() is None:
+            assert time.monotonic() < deadline, f"only {sub.published - before} rows in 5 s"
+            time.sleep(0.01)
+        assert sub.published - before > 300, "the daemon ended before 300 more rows"
         sub.close()
         summary = daemon.summary()
     finally:

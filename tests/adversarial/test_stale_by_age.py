@@ -34,7 +34,7 @@ import pytest
 from seatctl_children import REPO, Daemon, child_env, free_udp_port, warm_kernels
 
 from drivers.fakes.can_board import FakeCanBoard
-from drivers.fakes.far_end import EventLog
+from drivers.fakes.far_end import HEARTBEAT_TIMEOUT_S, EventLog
 from drivers.fakes.pacer import Pacer
 from drivers.fakes.socketcand import SocketcandServer
 from drivers.fakes.target import FakeTarget
@@ -51,7 +51,9 @@ class JitteredPacer(Pacer):
     """The fakes' 1 kHz pacer with each tick released up to ``jitter_s`` late, at random.
 
     Deadlines stay absolute, so the mean rate is exactly 1 kHz; :attr:`sent` keeps the
-    monotonic time of every release that sent frames (the fake sends right after).
+    monotonic time of every release that sent frames (the fake sends right after), and
+    :attr:`woke` that of every release, silent or not (the far end stamps what it applies
+    with it, so a gap there is a pause of the fake itself).
     While :attr:`silent` is set the far end keeps applying commands but sends nothing.
     """
 
@@ -60,6 +62,7 @@ class JitteredPacer(Pacer):
         self.jitter_s = jitter_s
         self.rng = random.Random(seed)
         self.sent: list[float] = []
+        self.woke: list[float] = []
         self.silent = False
         #: Off when something downstream (the CAN relay) notes the send times instead.
         self.record = True
@@ -70,6 +73,7 @@ class JitteredPacer(Pacer):
         while now < release:
             time.sleep(release - now)
             now = time.monotonic()
+        self.woke.append(now)
         if not self.silent and self.record:
             self.sent.append(now)
         return now
@@ -193,6 +197,7 @@ def _jittered_run(kind: str, run_s: float, silent_for_s: float) -> dict[str, Any
     return {
         "payload": json.loads(out),
         "sent": sent,
+        "woke": [t for t in pacer.woke if t >= loop_start],
         "gaps": _gaps(sent),
         "applied": applied,
         # Every change, also those before the loop started: a host armed before then and
@@ -251,13 +256,31 @@ def test_jittered_frames_are_fresh_samples_and_a_silent_stream_trips_at_its_age(
     zero = next(e for e in run["applied"] if e["t"] > last_sent and e["current_a"] == 0.0)
     delay_s = zero["t"] - last_sent
     age_s = config.watchdog.stale_age_s
-    print(f"{kind}: last frame -> 0 A at the far end in {delay_s * 1e3:.2f} ms "
-          f"(watchdog.stale_age_s {age_s * 1e3:.1f} ms)")  # fmt: skip
+    # The far end stamps the zero when its pacer woke it: its own pause between the last
+    # frame and the zero (a thread of this process) delays the stamp, not the host.
+    woke = [t for t in run["woke"] if last_sent < t <= zero["t"]]
+    fake_gap_s = max((b - a for a, b in itertools.pairwise([last_sent, *woke])), default=0.0)
+    print(f"{kind}: last frame -> 0 A at the far end in {delay_s * 1e3:.2f} ms, cause "
+          f"{zero['cause']} (watchdog.stale_age_s {age_s * 1e3:.1f} ms; the fake's longest "
+          f"pause meanwhile {fake_gap_s * 1e3:.1f} ms)")  # fmt: skip
+    if trips["stall"] == 0:
+        # A loop that never fell behind ticked through the silence, so the newest sample's
+        # age reached stale_age_s: the age watchdog tripped. (After a stall the age starts
+        # again at the resume, and one lasting the whole silence leaves only its own trip.)
+        assert trips["stale"] >= 1, trips
     if trips["overrun"] == 0 and trips["stall"] == 0:
         # Not earlier than the age: nothing else (a burst of the relay counted as missed
         # samples, a stall of the VM) tripped the watchdog in this run.
         assert delay_s >= age_s
-    assert delay_s <= 10 * age_s
+        if fake_gap_s < GAP_S:
+            # Host and fake kept their pace: the zero is the host's (not the far end's own
+            # heartbeat, 50 ms after the last command), and it came soon after the age.
+            assert zero["cause"] != "heartbeat", zero
+            assert delay_s <= 10 * age_s
+    # On any host 0 A arrived: the host's own, or, for a host off the CPU, the far end's
+    # heartbeat 50 ms after the host's last command, which comes at most stale_age_s after
+    # the last frame; plus the far end's tick, jitter and its own measured pause.
+    assert delay_s <= age_s + HEARTBEAT_TIMEOUT_S + 2 * config.runtime.period_s + fake_gap_s
 
 
 @pytest.mark.slow

@@ -93,9 +93,22 @@ def _assert_safe_stop(
     return payload
 
 
+def _wait_ticking(daemon: Daemon, applied: Path) -> None:
+    """Until the sim amplifier carried the passive law's 1 A: the loop has ticked.
+
+    "activated" is logged before the first tick, and a fixed wait after it proves nothing
+    on a loaded host: a signal that lands before any tick gives a summary with 0 ticks.
+    """
+    deadline = time.monotonic() + 60.0
+    while not any(e.kind == "write" and e.applied_a == 1.0 for e in read_applied_log(applied)):
+        assert daemon.proc.poll() is None, "the daemon ended before it ticked"
+        assert time.monotonic() < deadline, "the loop never put 1 A on the amplifier"
+        time.sleep(0.005)
+
+
 def _signal_stops_safely(sig: int, tmp_path: Path, processes: list[Daemon]) -> None:
     daemon, record, applied = _start_sim(tmp_path, processes)
-    time.sleep(0.3)
+    _wait_ticking(daemon, applied)
     daemon.proc.send_signal(sig)
     code, out, err = daemon.finish(timeout_s=30.0)
     payload = _assert_safe_stop(signal_name(sig), code, out, err, applied, record)
@@ -121,6 +134,14 @@ def test_every_terminating_signal_stops_safely(
     _signal_stops_safely(sig, tmp_path, processes)
 
 
+def _after_enable(applied: Path) -> list[AmplifierEvent]:
+    """The sim amplifier's events after it was enabled (activation's own "safe" precedes
+    that)."""
+    events = read_applied_log(applied)
+    enabled = [i for i, e in enumerate(events) if e.kind == "enable"]
+    return events[enabled[0] + 1 :] if enabled else []
+
+
 @pytest.mark.usefixtures("kernels_cached")
 @pytest.mark.parametrize(
     "second", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"]
@@ -129,10 +150,19 @@ def test_second_signal_during_the_stop_keeps_the_summary(
     second: int, tmp_path: Path, processes: list[Daemon]
 ) -> None:
     daemon, record, applied = _start_sim(tmp_path, processes)
-    time.sleep(0.3)
+    _wait_ticking(daemon, applied)
     daemon.proc.send_signal(signal.SIGINT)
-    # 20 ms later the stop (0 A, close, metrics, summary) is under way.
-    time.sleep(0.02)
+    # The second signal must come once the stop is under way, not merely 20 ms later: a
+    # daemon off the CPU for those 20 ms has both pending, and Python runs the handlers in
+    # ascending signal number, so SIGHUP would be recorded first. The sim amplifier's
+    # "safe" (0 A, disabled) is the stop's first step; close, metrics and the summary
+    # follow, and they are what a second signal must not interrupt.
+    deadline = time.monotonic() + 30.0
+    while not any(e.kind == "safe" for e in _after_enable(applied)):
+        if daemon.proc.poll() is not None:
+            break  # gone already: the checks below say whether it stopped safely
+        assert time.monotonic() < deadline, "SIGINT never started the safe stop"
+        time.sleep(0.002)
     daemon.proc.send_signal(second)
     time.sleep(0.02)
     daemon.proc.send_signal(second)

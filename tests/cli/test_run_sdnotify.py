@@ -42,6 +42,27 @@ def _collect(sock: socket.socket, into: list[tuple[float, str]], until: float) -
         into.append((time.monotonic(), data.decode()))
 
 
+def _collect_to_the_end(
+    sock: socket.socket, into: list[tuple[float, str]], daemon: Daemon, timeout_s: float = 30.0
+) -> None:
+    """Everything the daemon sends until it has exited and the socket is drained.
+
+    Not a fixed collection time: a daemon descheduled during its stop sends STOPPING=1
+    late, and the test must still see it, and anything sent after it.
+    """
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        exited = daemon.proc.poll() is not None
+        try:
+            data = sock.recv(4096)
+        except TimeoutError:
+            if exited:
+                return  # it had exited before this wait: nothing more can come
+            continue
+        into.append((time.monotonic(), data.decode()))
+    raise AssertionError(f"the daemon did not exit within {timeout_s} s: {into[-3:]}")
+
+
 @pytest.mark.usefixtures("warm_caches")
 def test_daemon_notifies_ready_status_watchdog_and_stopping(
     notify_socket: tuple[socket.socket, str],
@@ -62,7 +83,7 @@ def test_daemon_notifies_ready_status_watchdog_and_stopping(
         daemon.wait_activated(timeout_s=10.0)
         _collect(sock, messages, time.monotonic() + 2.0)
         daemon.proc.send_signal(signal.SIGTERM)
-        _collect(sock, messages, time.monotonic() + 3.0)
+        _collect_to_the_end(sock, messages, daemon)
         code, _, err = daemon.finish(timeout_s=30.0)
     finally:
         daemon.kill()
@@ -91,7 +112,7 @@ def test_no_watchdog_pings_without_watchdog_usec(notify_socket: tuple[socket.soc
     messages: list[tuple[float, str]] = []
     try:
         daemon.wait_activated()
-        _collect(sock, messages, time.monotonic() + 3.0)
+        _collect_to_the_end(sock, messages, daemon)
         code, _, err = daemon.finish(timeout_s=30.0)
     finally:
         daemon.kill()

@@ -101,8 +101,10 @@ def _kill_host(overrides: list[str]) -> float:
     try:
         _wait_ready(proc, 60.0)
         time.sleep(0.3)
-        t_kill = time.monotonic()
         os.kill(proc.pid, signal.SIGKILL)
+        # Stamped once the kill is sent: a test descheduled between a stamp taken before
+        # it and the kill would let the host live on past its "kill time".
+        t_kill = time.monotonic()
         proc.wait(10.0)
     finally:
         if proc.poll() is None:
@@ -118,10 +120,17 @@ def _heartbeat_drop(events: list[dict[str, Any]], t_kill: float, name: str) -> f
     assert any(e["current_a"] == pytest.approx(1.5, abs=1e-3) for e in applied), applied[:5]
     timeouts = [e for e in events if e["event"] == "heartbeat_timeout"]
     assert timeouts, "the fake never timed out"
+    summaries = [e for e in events if e["event"] == "summary"]
+    assert summaries, "the fake wrote no summary"
+    # The fake stamps a command and its own drop with the time its pacer woke it: a fake
+    # woken late (a thread of this process, or a process on this shared VM) stamps late.
+    # Its pacer measured how late it ever woke; that is allowed on top of the slack.
+    late_s = float(summaries[-1]["max_late_s"])
     # The timeout that ended the killed host's session (a fake may see other sessions).
     hb = min(timeouts, key=lambda e: abs(e["last_command_t"] - t_kill))
     last_cmd = hb["last_command_t"]
-    assert last_cmd <= t_kill + 0.1  # the last command is the dead host's (one may be in flight)
+    # The last command is the dead host's (one may be in flight, or wait for a late fake).
+    assert last_cmd <= t_kill + 0.1 + late_s
     drops = [e for e in applied if e["t"] >= hb["t"] - 1e-9]
     assert drops and drops[0]["current_a"] == 0.0 and drops[0]["cause"] == "heartbeat"
     # Until the drop the fake held 1.5 A: nothing else reset it (no close() ran). A loaded
@@ -136,9 +145,10 @@ def _heartbeat_drop(events: list[dict[str, Any]], t_kill: float, name: str) -> f
     assert held["cause"] == "command" and held["current_a"] == pytest.approx(1.5, abs=1e-3)
     assert all(e["current_a"] == pytest.approx(1.5, abs=1e-3) for e in before), before
     drop_s = drops[0]["t"] - last_cmd
-    print(f"\n{name}: last command -> 0 A in {drop_s * 1e3:.2f} ms (fake's own clock)")
+    print(f"\n{name}: last command -> 0 A in {drop_s * 1e3:.2f} ms (fake's own clock; "
+          f"its pacer woke at most {late_s * 1e3:.1f} ms late)")  # fmt: skip
     assert drop_s >= HEARTBEAT_TIMEOUT_S
-    assert drop_s <= HEARTBEAT_TIMEOUT_S + PERIOD_S + HEARTBEAT_SLACK_S
+    assert drop_s <= HEARTBEAT_TIMEOUT_S + PERIOD_S + HEARTBEAT_SLACK_S + late_s
     return drop_s
 
 

@@ -230,7 +230,10 @@ def test_read_returns_none_within_the_timeout_when_packets_stop() -> None:
             assert rig.backend.sensors.read(timeout) is None
             elapsed = time.monotonic() - t0
             assert elapsed >= timeout * 0.99
-            assert elapsed < timeout + 0.05  # generous: a loaded 2-core VM
+            # A hang guard only (a read that ignores its timeout, or takes seconds for
+            # milliseconds): how far past the timeout a loaded VM wakes the test is not
+            # the read's doing. The overshoot is printed below.
+            assert elapsed < timeout + 0.5
             overshoot.append(elapsed - timeout)
         print(f"\nread timeout overshoot [ms]: {[round(o * 1e3, 3) for o in overshoot]}")
     finally:
@@ -269,16 +272,19 @@ def test_stale_packets_reach_zero_amps_through_the_watchdog_at_their_age() -> No
             age_s = time.monotonic() - t_last
             inputs = TickInputs(sample is not None, age_s, 0.0, 0.0, 0.0, False, False)
             out = watchdog_step(params, state, inputs, 1.5)
+            ages.append(age_s)
             if out == 0.0:
-                ages.append(age_s)
                 break
-            assert age_s < budget_s
     target.close()
-    assert ages, "the watchdog never reached 0 A"
-    print(f"\nlast sample -> 0 A through the watchdog: {ages[0] * 1e3:.2f} ms "
+    assert out == 0.0, "the watchdog never reached 0 A"
+    print(f"\nlast sample -> 0 A through the watchdog: {ages[-1] * 1e3:.2f} ms "
           f"(stale age {budget_s * 1e3:.1f} ms)")  # fmt: skip
-    # One read of 1 ms past the age at most, plus scheduling slack on a loaded VM.
-    assert budget_s <= ages[0] <= budget_s + 0.001 + 0.02
+    # 0 A came on the first read whose age reached the budget: every read before it was
+    # younger and kept the current, and the tripping one was not. How much older than
+    # the budget that read was is the test's own scheduling (a paused test thread reads
+    # late), not the watchdog's: it is printed, not bounded.
+    assert all(age < budget_s for age in ages[:-1]), ages
+    assert ages[-1] >= budget_s
 
 
 def test_thermal_status_bit_shows_in_status_and_the_next_write_is_zero(rig: Rig) -> None:
@@ -378,6 +384,10 @@ def test_with_a_key_replayed_packets_are_refused_by_the_sequence_check() -> None
     backend = UdpBackend(("127.0.0.1", 0), target.getsockname(), "input",
                                OPA549(load_config().backend.amplifier), key=key)  # fmt: skip
     backend.open()
+    # Refused while the target is heard: after resync_after_s (50 ms) of silence a run of
+    # consecutive packets is rightly taken as a restarted target, and a test descheduled
+    # that long between the live packets and the replay would see just that.
+    backend.udp_sensors.sequence.resync_after_s = math.inf
     try:
         host = backend.local_address
         recorded = [pack_sensor(SensorPacket(seq, 0, 0.1, 0.0, 0.0, 0.0, 0), key)
