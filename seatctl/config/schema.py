@@ -251,7 +251,7 @@ class ControllerConfig:
     )
     mpc_gate_window_s: float = fld(4.0, lo=0.1, hi=600.0, doc="mpc: averaging time of that score")
     mpc_gate_ratio: float = fld(
-        0.4,
+        0.35,
         lo=0.0,
         hi=10.0,
         doc="mpc: forecast error/signal mean-square ratio above which it falls back",
