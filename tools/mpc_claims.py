@@ -62,6 +62,12 @@ class CaseResult:
         return 100.0 * (self.vdv / self.best_vdv - 1.0)
 
 
+def _case_overrides(excitation: str, mass_kg: float, seed: int, sets: list[str]) -> list[str]:
+    """The overrides of one case: its excitation, mass and seed, then the user's."""
+    return [f"excitation.name={excitation}", f"plant.mass_kg={mass_kg}",
+            "excitation.duration_s=60", f"excitation.seed={seed}", *sets]  # fmt: skip
+
+
 def run_case(excitation: str, mass_kg: float, seed: int, sets: list[str]) -> CaseResult:
     """Simulate mpc and the constant currents on one case.
 
@@ -70,28 +76,26 @@ def run_case(excitation: str, mass_kg: float, seed: int, sets: list[str]) -> Cas
     excitation, mass_kg, seed
         The case: EM class, seated mass [kg], excitation seed.
     sets
-        Extra ``KEY=VALUE`` overrides for the mpc run.
+        Extra ``KEY=VALUE`` overrides for every run of the case (``controller.mpc_*``
+        keys change only the mpc run; plant or watchdog keys change the constants' too,
+        so that both ride the same seat).
     """
     from seatctl.config import load_config
     from seatctl.kernels.simulation import simulate
-    from seatctl.studies.comparison import CONSTANT_CURRENTS_A
+    from seatctl.studies.comparison import constant_currents
 
-    base = [
-        f"excitation.name={excitation}",
-        f"plant.mass_kg={mass_kg}",
-        "excitation.duration_s=60",
-        f"excitation.seed={seed}",
-    ]
+    base = _case_overrides(excitation, mass_kg, seed, sets)
+    law_config = load_config(None, [*base, "controller.name=mpc"])
     constants = {
         i: simulate(
             load_config(
                 None, [*base, "controller.name=passive", f"controller.passive_current_a={i}"]
             )
         ).metrics
-        for i in CONSTANT_CURRENTS_A
+        for i in constant_currents(law_config)
     }
     best = min(constants, key=lambda i: constants[i].fw_rms)
-    law = simulate(load_config(None, [*base, "controller.name=mpc", *sets])).metrics
+    law = simulate(law_config).metrics
     return CaseResult(
         excitation, mass_kg, seed, best, constants[best].fw_rms, constants[best].vdv,
         law.fw_rms, law.vdv,
@@ -110,9 +114,9 @@ def verdicts(results: list[CaseResult]) -> list[tuple[str, bool]]:
     for case, gain_pct in GAIN_CLAIMS:
         found = [r for r in results if (r.excitation, r.mass_kg) == case]
         if found:
-            worst = max(r.fw_rms_pct for r in found)
+            worst_pct = max(r.fw_rms_pct for r in found)
             out.append((f"{case[0]} {case[1]:.0f} kg at least {gain_pct} % below "
-                        f"(worst seed {worst:+.2f} %)", worst <= -gain_pct))  # fmt: skip
+                        f"(worst seed {worst_pct:+.2f} %)", worst_pct <= -gain_pct))  # fmt: skip
     swept = [r for r in results if r.mass_kg in (50.0, 80.0, 110.0)]
     if swept:
         worst = max(swept, key=lambda r: r.fw_rms_pct)
@@ -135,6 +139,31 @@ def _parse_case(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"{text!r}: expected CLASS:MASS_KG, e.g. em3:60") from None
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number of at least 1")
+    return value
+
+
+def _check_cases(
+    parser: argparse.ArgumentParser, jobs: list[tuple[str, float, int, list[str]]]
+) -> None:
+    """Refuse a bad case or override before any worker starts (exit 2, naming the key)."""
+    from seatctl.config import load_config
+    from seatctl.errors import ConfigError
+
+    for excitation, mass_kg, seed, sets in jobs:
+        try:
+            load_config(None, [*_case_overrides(excitation, mass_kg, seed, sets),
+                               "controller.name=mpc"])  # fmt: skip
+        except ConfigError as error:
+            parser.error(str(error))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the cases, print them and the claims.
 
@@ -148,11 +177,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", type=_parse_case, nargs="+", default=list(DEFAULT_CASES),
                         metavar="CLASS:MASS_KG")  # fmt: skip
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override for the mpc run, may repeat")  # fmt: skip
-    parser.add_argument("--workers", type=int, default=2)
+                        help="override for every run of a case, may repeat")  # fmt: skip
+    parser.add_argument("--workers", type=_positive_int, default=2)
     parser.add_argument("--check", action="store_true", help="exit 1 when a claim failed")
     args = parser.parse_args(argv)
     jobs = [(e, m, s, args.set) for s in args.seeds for e, m in args.cases]
+    _check_cases(parser, jobs)
     results: list[CaseResult] = []
     print("| seed | case | best constant | its FW-RMS | mpc | against it | VDV against it |")
     print("|---|---|---|---|---|---|---|")

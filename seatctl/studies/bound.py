@@ -41,7 +41,7 @@ from seatctl.kernels.model.plant import PlantParams, plant_params
 from seatctl.kernels.simulation import SimulationTrace, simulate, simulate_trace, trace_metrics
 from seatctl.metrics.summary import Metrics
 from seatctl.metrics.weighting import wk_sos
-from seatctl.studies.comparison import CONSTANT_CURRENTS_A
+from seatctl.studies.comparison import constant_currents
 from seatctl.studies.plan_optimiser import PlanObjective, SearchResult, minimise_plan
 from seatctl.studies.plan_playback import play_plan
 
@@ -382,7 +382,7 @@ def compute_bound(
     _check_memory(n, period_s, held)
     exact = PlanObjective(plant, motion.zdd, wk_sos(1.0 / period_s), start, blocks)
 
-    constants = [c for c in CONSTANT_CURRENTS_A if c <= i_max] or [0.0]
+    constants = constant_currents(config) or [0.0]
     constant_ms = [exact.mean_square(np.full(n, c)) for c in constants]
     if not all(math.isfinite(v) for v in constant_ms):
         raise UsageError(

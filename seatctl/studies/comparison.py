@@ -158,11 +158,23 @@ def bound_cases(config: Config, *, quick: bool = False) -> list[tuple[str, float
     return [(case, m) for m in masses for case in cases]
 
 
+def constant_currents(config: Config) -> list[float]:
+    """The constant currents a law is judged against: :data:`CONSTANT_CURRENTS_A` up to
+    the watchdog's limit [A].
+
+    Parameters
+    ----------
+    config
+        The configuration whose ``watchdog.i_max_a`` bounds them.
+    """
+    return [i for i in CONSTANT_CURRENTS_A if i <= config.watchdog.i_max_a]
+
+
 def plan(config: Config, *, quick: bool = False) -> list[tuple[str, str, float, float | None]]:
     """The runs ``compare`` makes: (case, controller, mass, constant current or None)."""
     runs: list[tuple[str, str, float, float | None]] = []
     mass = config.plant.mass_kg
-    constants = [i for i in CONSTANT_CURRENTS_A if i <= config.watchdog.i_max_a]
+    constants = constant_currents(config)
     cases = list(CASES) + ([] if quick else [c for c in EM_CLASSES if c != "em3"])
     for case in cases:
         runs += [(case, name, mass, None) for name in COMPARED]

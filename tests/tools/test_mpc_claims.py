@@ -64,9 +64,29 @@ def test_one_case_prints_its_row_and_the_claim_it_covers() -> None:
     assert "- holds: em3 60 kg at least 2.0 % below" in proc.stdout
 
 
-def test_a_malformed_case_is_refused_with_exit_2() -> None:
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        (["--cases", "em3"], "expected CLASS:MASS_KG"),
+        (["--workers", "0"], "--workers: '0'"),
+        (["--set", "controller.mpc_horizn_s=1"], "controller.mpc_horizn_s"),
+        (["--set", "controller.mpc_horizon_s=5"], "out of range"),
+        (["--cases", "em99:60"], "unknown excitation 'em99'"),
+    ],
+)
+def test_bad_arguments_are_refused_with_exit_2_before_any_run(args: list[str], named: str) -> None:
     proc = subprocess.run(
-        [sys.executable, str(TOOL), "--cases", "em3"], capture_output=True, text=True, check=False
-    )
-    assert proc.returncode == 2
-    assert "expected CLASS:MASS_KG" in proc.stderr
+        [sys.executable, str(TOOL), *args], capture_output=True, text=True, check=False,
+        timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert named in proc.stderr
+    assert "Traceback" not in proc.stderr and "|" not in proc.stdout  # no case was run
+
+
+def test_an_override_reaches_the_constants_as_well_as_the_law() -> None:
+    # A 1 A watchdog limit must bound the constants mpc is judged against, or a plant key
+    # would change one side of the comparison only.
+    tool = _tool()
+    result = tool.run_case("em3", 60.0, 2, ["excitation.duration_s=5", "watchdog.i_max_a=1.0"])
+    assert result.best_current_a <= 1.0
