@@ -167,16 +167,16 @@ def test_kill_9_leaves_a_readable_recording_missing_at_most_a_second(
     # What the kill lost: the loop's run, from its first tick to its last (the amplifier
     # logs every change of state on CLOCK_MONOTONIC: the first write after the enable is
     # the first tick's, and abcc changes the current every tick), against what the file
-    # covers up to its last row. Slots the scheduler skipped are in the `missed` channel;
-    # blocks the loop dropped while a starved writer was behind leave gaps in `tick`
-    # (printed, and not the kill's doing). Measured from the daemon's own last tick, not
-    # from the test's signal, a test descheduled around the kill changes nothing here.
+    # holds: its rows and the slots the scheduler skipped (the `missed` channel). Blocks
+    # dropped while a starved writer was behind count as lost too (the gaps in `tick` are
+    # printed). Measured from the daemon's own last tick, not from the test's signal, a
+    # test descheduled around the kill changes nothing here.
     events = read_applied_log(applied)
     enabled = next(i for i, e in enumerate(events) if e.kind == "enable")
     ticks = [e.t_s for e in events[enabled + 1 :] if e.kind == "write"]
     assert ticks, "the amplifier logged no tick"
     loop_s = ticks[-1] - ticks[0] + recording.period_s
-    covered_s = (recording.tick[-1] + 1 + recording.channels["missed"].sum()) * recording.period_s
+    covered_s = (len(recording) + recording.channels["missed"].sum()) * recording.period_s
     lost_s = loop_s - covered_s
     holes = int(recording.tick[-1] + 1 - len(recording))
     print(
