@@ -47,6 +47,7 @@ def _predictor(order: int, gate_steps: int = 10) -> tuple[np.ndarray, np.ndarray
         ridge=1e-9,
         gate_steps=gate_steps,
         gate_alpha=0.01,
+        gate_min=50,
     )
     state = np.zeros(bp.base_predictor_state_size(c))
     bp.base_predictor_reset(c, 0, state, 0)
@@ -66,6 +67,23 @@ def test_ar_forecast_carries_a_sum_of_sines_forward() -> None:
     # 350 ms ahead: a narrow-band signal's forecast stays within 1 % of its amplitude.
     assert np.max(np.abs(out - truth)) < 0.01 * np.max(np.abs(truth))
     assert bp.base_predictor_ratio(c, 0, state, 0) < 1e-3
+
+
+def test_ar_self_score_counts_only_forecasts_and_waits_for_enough_of_them() -> None:
+    # A road the model forecasts almost perfectly once fitted: the ratio must read 1 until
+    # gate_min forecasts are scored, then drop at once. Scoring the unforecast samples
+    # before the first fit as errors kept it near 1 for seconds (the gate shut).
+    c, state = _predictor(8, gate_steps=10)  # first fit at 100 samples, gate_min 50
+    y = np.sin(2 * np.pi * 2.1 * np.arange(400) * 0.01)
+    out = np.zeros(10)
+    ratios = []
+    for n in range(y.size):
+        bp.base_predictor_add(c, 0, state, 0, float(y[n]))
+        bp.base_predictor_forecast(c, 0, state, 0, out, 0, out.size)
+        ratios.append(bp.base_predictor_ratio(c, 0, state, 0))
+    # Fitted at sample 100, its first forecast scored at 110, the 50th at 159.
+    assert all(r == 1.0 for r in ratios[:158])
+    assert max(ratios[159:]) < 1e-3
 
 
 def test_ar_fit_recovers_a_known_ar2_and_its_innovation_variance() -> None:
@@ -102,7 +120,7 @@ def test_ar_window_forgets_what_left_it() -> None:
     np.testing.assert_allclose(got, phi.T @ phi, rtol=1e-9)
 
 
-def _search_case(blocks: int, levels: int) -> dict:
+def _search_case(blocks: int, levels: int, growing: bool = False) -> dict:
     config = load_config(None)
     model = plant_params(config.plant, 0.001)
     wk = passive_gate_coefficients(
@@ -113,7 +131,7 @@ def _search_case(blocks: int, levels: int) -> dict:
         [wk, ps.tail_coefficients(wk, 1, tail_ticks=tail, stride=5, lag_step=1.0 - math.exp(-0.1))]
     )
     rng = np.random.default_rng(3)
-    t = np.arange(blocks * block + tail) * 0.001
+    t = np.arange(ps.block_start(blocks, block, growing) + tail) * 0.001
     zdd = 3.0 * np.sin(2 * np.pi * 2.3 * t + rng.uniform(0, 6)) + rng.normal(0, 0.3, t.size)
     start = np.zeros(ps.LEVEL_SIZE)
     start[ps.S_Q], start[ps.S_QD], start[ps.S_IA] = 0.004, -0.05, 0.7
@@ -127,6 +145,7 @@ def _search_case(blocks: int, levels: int) -> dict:
         "levels": levels,
         "step": 2.0 / (levels - 1),
         "block": block,
+        "growing": growing,
         "tail": tail,
         "zdd": zdd,
         "start": start,
@@ -136,14 +155,17 @@ def _search_case(blocks: int, levels: int) -> dict:
 
 def _brute_force(case: dict) -> tuple[tuple[int, ...], float]:
     best: tuple[tuple[int, ...], float] = ((), math.inf)
+    # Growing blocks last 1, 2, 3, ... blocks: written out here, not taken from the kernel.
+    lengths = [case["block"] * ((j + 1) if case["growing"] else 1) for j in range(case["blocks"])]
+    starts = np.concatenate([[0], np.cumsum(lengths)]).astype(int)
     for plan in itertools.product(range(case["levels"]), repeat=case["blocks"]):
         s = case["start"].copy()
         for j, d in enumerate(plan):
             ps.rollout(case["model"], case["inv_mass"], case["wk"], case["kw"], s, 0,
-                       case["step"] * d, case["zdd"], j * case["block"], case["block"],
+                       case["step"] * d, case["zdd"], int(starts[j]), lengths[j],
                        case["lag"], 0.001)  # fmt: skip
         ps.rollout_tail(case["model"], case["inv_mass"], case["wk"], case["kt"], s, 0,
-                        case["step"] * plan[-1], case["zdd"], case["blocks"] * case["block"],
+                        case["step"] * plan[-1], case["zdd"], int(starts[-1]),
                         0.001)  # fmt: skip
         if s[ps.S_COST] < best[1]:
             best = (plan, float(s[ps.S_COST]))
@@ -162,24 +184,27 @@ def _search(case: dict, warm: tuple[int, ...], budget: int) -> tuple[tuple[int, 
     while s[ctl_at] != ps.MODE_DONE:
         ps.search_slice(case["model"], case["inv_mass"], case["wk"], case["kw"], s, levels_at,
                         digits_at, best_at, ctl_at, n, case["levels"], case["step"],
-                        case["block"], case["kt"], case["zdd"], 0, case["lag"], 0.001,
+                        case["block"], case["growing"], case["kt"], case["zdd"], 0,
+                        case["lag"], 0.001,
                         budget)  # fmt: skip
         calls += 1
     plan = tuple(int(v) for v in s[best_at : best_at + n])
     return plan, float(s[ctl_at + 2]), calls
 
 
+@pytest.mark.parametrize("growing", [False, True])
 @pytest.mark.parametrize(("blocks", "levels"), [(2, 3), (3, 2), (3, 4)])
-def test_search_finds_the_brute_force_optimum(blocks: int, levels: int) -> None:
-    case = _search_case(blocks, levels)
+def test_search_finds_the_brute_force_optimum(blocks: int, levels: int, growing: bool) -> None:
+    case = _search_case(blocks, levels, growing)
     plan, cost = _brute_force(case)
     got_plan, got_cost, _ = _search(case, warm=(0,) * blocks, budget=10**9)
     assert got_plan == plan
     assert got_cost == pytest.approx(cost, rel=1e-12)
 
 
-def test_search_spread_over_calls_gives_the_same_plan() -> None:
-    case = _search_case(3, 4)
+@pytest.mark.parametrize("growing", [False, True])
+def test_search_spread_over_calls_gives_the_same_plan(growing: bool) -> None:
+    case = _search_case(3, 4, growing)
     whole = _search(case, warm=(1, 2, 3), budget=10**9)
     sliced = _search(case, warm=(1, 2, 3), budget=25)
     assert sliced[:2] == whole[:2]
