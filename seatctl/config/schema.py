@@ -231,6 +231,9 @@ class ControllerConfig:
     )
     mpc_blocks: int = fld(3, lo=1, hi=10, doc="mpc: blocks per plan")
     mpc_levels: int = fld(5, lo=2, hi=5, doc="mpc: currents per block, 0 to I_max evenly")
+    mpc_growing_blocks: bool = fld(
+        True, doc="mpc: block j of a plan lasts j + 1 blocks (10, 20, 30 ms); false: one each"
+    )
     mpc_horizon_s: float = fld(
         0.70, lo=0.01, hi=2.0, doc="mpc: how far the score looks past the plan reaching the coil"
     )

@@ -10,9 +10,10 @@ in between:
    estimated state through what is already on its way to the coil: the commands in the
    transport delay and the block now being played. That is where the plan starts to act.
 3. From there :mod:`seatctl.kernels.control.plan_search` walks the plans of ``blocks`` blocks over
-   ``levels`` currents from 0 to I_max (tail held at the last block's level up to the
-   horizon), a slice per tick, and keeps the one with the least Wk-weighted seat
-   acceleration; at the next block boundary its first block is played.
+   ``levels`` currents from 0 to I_max (block j lasting j + 1 blocks when they grow; tail
+   held at the last block's level up to the horizon), a slice per tick, and keeps the one
+   with the least Wk-weighted seat acceleration; at the next block boundary its first
+   block is played.
 
 The actuator the law assumes (transport delay in whole ticks and the coil lag) is its
 own model of the pipeline, the same the mass identification uses. Its coil-current model
@@ -63,6 +64,7 @@ from seatctl.kernels.control.plan_search import (
     S_WK,
     T_STEPS,
     TAIL_SIZE,
+    block_start,
     rollout,
     search_slice,
     search_steps_worst,
@@ -79,6 +81,7 @@ _COEF = declare_layout(
     ("block_ticks", 1),
     ("blocks", 1),
     ("levels", 1),
+    ("growing", 1),
     ("tail_ticks", 1),
     ("delay_ticks", 1),
     ("lag_step", 1),
@@ -105,6 +108,7 @@ _COEF = declare_layout(
 K_BLOCK_TICKS = _COEF["block_ticks"]
 K_BLOCKS = _COEF["blocks"]
 K_LEVELS = _COEF["levels"]
+K_GROWING = _COEF["growing"]
 K_TAIL_TICKS = _COEF["tail_ticks"]
 K_DELAY_TICKS = _COEF["delay_ticks"]
 K_LAG_STEP = _COEF["lag_step"]
@@ -164,6 +168,7 @@ def mpc_coefficients(
     block_s: float,
     blocks: int,
     levels: int,
+    growing_blocks: bool,
     horizon_s: float,
     tail_step_s: float,
     steps_per_tick: int,
@@ -188,6 +193,8 @@ def mpc_coefficients(
         Length of a plan block, the decision period and the AR sample time [s].
     blocks, levels
         Blocks per plan; currents per block, evenly spaced from 0 to ``i_max_a``.
+    growing_blocks
+        Block j of a plan lasts j + 1 blocks (move blocking); else each lasts one.
     horizon_s
         How far the score looks past the moment the plan reaches the coil [s].
     tail_step_s
@@ -212,7 +219,8 @@ def mpc_coefficients(
     """
     block = max(int(round(block_s / period_s)), 1)
     delay = int(round(delay_s / period_s))
-    tail = max(int(round(horizon_s / period_s)) - blocks * block, 1)
+    plan_ticks = block_start(blocks, block, growing_blocks)
+    tail = max(int(round(horizon_s / period_s)) - plan_ticks, 1)
     stride = max(int(round(tail_step_s / period_s)), 1)
     # The Wk biquads are the passive gate's, which mpc_step is handed at run time.
     wk = passive_gate_coefficients(
@@ -222,19 +230,21 @@ def mpc_coefficients(
     tail_c = tail_coefficients(wk, C_HIGH_PASS, tail_ticks=tail, stride=stride, lag_step=lag_step)
     tail = int(tail_c[T_STEPS]) * stride  # whole coarse steps
     prefix = delay + block
-    total = prefix + blocks * block + tail
+    total = prefix + plan_ticks + tail
     forecast = -(-total // block) + 2
     c = np.zeros(COEF_SIZE)
     c[K_BLOCK_TICKS] = block
     c[K_BLOCKS] = blocks
     c[K_LEVELS] = levels
+    c[K_GROWING] = 1.0 if growing_blocks else 0.0
     c[K_TAIL_TICKS] = tail
     c[K_DELAY_TICKS] = delay
     c[K_LAG_STEP] = lag_step
     c[K_PERIOD] = period_s
     # The whole walk without pruning fits in one block's ticks; the boundary tick also
     # forecasts and integrates the prefix.
-    worst = -(-search_steps_worst(blocks, levels, block, int(tail_c[T_STEPS])) // block)
+    worst_steps = search_steps_worst(blocks, levels, block, int(tail_c[T_STEPS]), growing_blocks)
+    worst = -(-worst_steps // block)
     c[K_BUDGET] = worst if steps_per_tick <= 0 else min(steps_per_tick, worst)
     c[K_GATE_OFF] = gate_ratio
     c[K_GATE_ON] = 0.9 * gate_ratio
@@ -250,6 +260,9 @@ def mpc_coefficients(
         ridge=1e-6,
         gate_steps=max(int(round(gate_horizon_s / block_samples)), 1),
         gate_alpha=min(1.0, block_samples / gate_window_s),
+        # A quarter of the score's averaging time: enough forecasts that one lucky stretch
+        # of road cannot open the gate.
+        gate_min=int(round(0.25 * gate_window_s / block_samples)),
     )
     c[K_TAIL:K_AR] = tail_c
     c[K_AR:] = ar
@@ -363,7 +376,8 @@ def _start_decision(
     # (block + 1) / 2 ticks before now, forecast j at j * block + (block - 1) / 2.
     zdd_at = at + int(c[k + O_ZDD])
     prefix = int(c[k + K_PREFIX_TICKS])
-    total = prefix + blocks * block + int(c[k + K_TAIL_TICKS])
+    growing = c[k + K_GROWING] != 0.0
+    total = prefix + block_start(blocks, block, growing) + int(c[k + K_TAIL_TICKS])
     for t in range(total):
         u = (t - 0.5 * (block - 1)) / block
         j = int(math.floor(u))
@@ -491,6 +505,7 @@ def mpc_step(
             int(c[k + K_LEVELS]),
             level_step,
             block,
+            c[k + K_GROWING] != 0.0,
             k + K_TAIL,
             state,
             at + int(c[k + O_ZDD]) + int(c[k + K_PREFIX_TICKS]),

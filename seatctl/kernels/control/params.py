@@ -177,6 +177,7 @@ def controller_params(config: Config) -> ControllerParams:
         block_s=c.mpc_block_s,
         blocks=c.mpc_blocks,
         levels=c.mpc_levels,
+        growing_blocks=c.mpc_growing_blocks,
         horizon_s=c.mpc_horizon_s,
         tail_step_s=c.mpc_tail_step_s,
         steps_per_tick=c.mpc_steps_per_tick,
