@@ -134,10 +134,11 @@ def test_layout_sizes_match_the_vectors_the_code_allocates() -> None:
     # Blocks that hold another layout are exactly that layout's size.
     assert RING_START == reference.STATE_SIZE + 7
     assert COEF_SIZE == mass_estimate.COEF_SIZE + passive_gate.COEF_SIZE + 5 + mpc.COEF_SIZE
-    # The predictive law's blocks, as they were numbered by hand before the declaration.
-    assert (mpc.O_RING, mpc.K_STATE_SIZE, mpc.K_TAIL, mpc.SCALARS) == (13, 22, 23, 14)
-    assert mpc.K_AR == mpc.K_TAIL + plan_search.TAIL_SIZE == 23 + 94
-    assert mpc.COEF_SIZE == mpc.K_AR + base_predictor.COEF_SIZE == 125
+    # The predictive law's blocks, as they were numbered by hand before the declaration
+    # (one coefficient more since plan blocks may grow, one in the predictor's gate_min).
+    assert (mpc.O_RING, mpc.K_STATE_SIZE, mpc.K_TAIL, mpc.SCALARS) == (14, 23, 24, 14)
+    assert mpc.K_AR == mpc.K_TAIL + plan_search.TAIL_SIZE == 24 + 94
+    assert mpc.COEF_SIZE == mpc.K_AR + base_predictor.COEF_SIZE == 127
     assert (plan_search.S_WK, plan_search.S_COST, plan_search.LEVEL_SIZE) == (3, 9, 10)
     assert (base_predictor.GATE_COUNT, base_predictor.AR_COEF) == (5, 6)
 
