@@ -22,6 +22,7 @@ from seatctl_children import child_env, seatctl_command
 
 from seatctl.config import load_config
 from seatctl.kernels.control import base_predictor as bp
+from seatctl.kernels.control import mpc
 from seatctl.kernels.control import plan_search as ps
 from seatctl.kernels.control.controller import controller_reset, controller_step
 from seatctl.kernels.control.estimator import (
@@ -31,7 +32,13 @@ from seatctl.kernels.control.estimator import (
     EST_QD,
     ESTIMATE_SIZE,
 )
-from seatctl.kernels.control.params import RECORD_SIZE, controller_params, controller_state_size
+from seatctl.kernels.control.params import (
+    COEF_MPC,
+    COEF_MPC_AT,
+    RECORD_SIZE,
+    controller_params,
+    controller_state_size,
+)
 from seatctl.kernels.control.passive_gate import passive_gate_coefficients
 from seatctl.kernels.model.plant import plant_params
 from seatctl.kernels.simulation import simulate
@@ -236,6 +243,44 @@ def warmed_mpc() -> tuple[object, np.ndarray]:
         est[EST_QD] = 0.005 * 2 * math.pi * 2.0 * math.cos(2 * math.pi * 2.0 * t + 1.0)
         controller_step(p, state, est, rec)
     return p, state
+
+
+@pytest.mark.parametrize(
+    ("sets", "completes"),
+    [
+        ([], True),
+        (["controller.mpc_growing_blocks=false"], True),
+        # A budget far below the walk's: the same check sees decisions cut short.
+        (["controller.mpc_steps_per_tick=40"], False),
+    ],
+)
+def test_each_decision_is_complete_by_the_next_block_boundary(
+    sets: list[str], completes: bool
+) -> None:
+    # The per-tick budget comes from search_steps_worst; a count that missed the growing
+    # blocks' longer integrations would leave walks unfinished when their plan is played.
+    p = controller_params(load_config(None, ["controller.name=mpc", *sets]))
+    state = np.zeros(controller_state_size(p))
+    controller_reset(p, state)
+    at = int(p.coef[COEF_MPC_AT])
+    ctl = at + int(p.coef[COEF_MPC + mpc.O_CTL])
+    est = np.zeros(ESTIMATE_SIZE)
+    rec = np.zeros(RECORD_SIZE)
+    searched = unfinished = 0
+    for k in range(4000):
+        t = k * 0.001
+        est[EST_ACC_BASE] = 2.0 * math.sin(2 * math.pi * 2.0 * t)
+        est[EST_ACC_SEAT] = 1.5 * math.sin(2 * math.pi * 2.0 * t - 0.5)
+        est[EST_Q] = 0.005 * math.sin(2 * math.pi * 2.0 * t + 1.0)
+        est[EST_QD] = 0.005 * 2 * math.pi * 2.0 * math.cos(2 * math.pi * 2.0 * t + 1.0)
+        boundary = state[at + mpc.PHASE] == 0.0
+        if boundary and t > 1.5:
+            unfinished += state[ctl] != ps.MODE_DONE
+        controller_step(p, state, est, rec)
+        if boundary and t > 1.5:
+            searched += state[ctl] != ps.MODE_DONE  # a walk began: the AR model is fitted
+    assert searched > 200
+    assert (unfinished == 0) == completes
 
 
 _value = st.one_of(
