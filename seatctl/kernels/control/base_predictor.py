@@ -167,8 +167,7 @@ def base_predictor_reset(
     c: NDArray[np.float64], k: int, state: NDArray[np.float64], at: int
 ) -> None:
     """Forget every sample and the fit."""
-    layout = _layout(c, k)
-    gate_at, ring_at = layout[4], layout[6]
+    _, _, _, _, gate_at, _, ring_at = _layout(c, k)
     for j in range(ring_at + int(c[k + C_RING_SIZE])):
         state[at + j] = 0.0
     for j in range(int(c[k + C_GATE_STEPS])):  # no forecast is waiting to be scored

@@ -5,11 +5,11 @@ its last level for ``tail_ticks`` more. Blocks are ``block_ticks`` long, or with
 ``growing`` block j lasts j + 1 of them (10, 20, 30 ms: move blocking): only the first
 block is ever played before the law decides again, so the later ones need only sketch
 what follows, and a plan that reaches twice as far for the same number of candidates
-rides better than a uniform one (on EM1 and EM3 it lowered VDV by up to 2 points and
-FW-RMS by about 0.1 %). The search integrates the law's
-model of the seat through each candidate from the state at which the plan starts to reach
-the coil (the actuator's delay and the plan's own latency are integrated before, once,
-by the caller) and scores it by the sum of squares of the Wk-weighted seat acceleration
+rides better than a uniform one (over eight seeds EM1's VDV 0.5 to 1 point lower at the
+same FW-RMS, EM3's FW-RMS 0.1 % lower). The search integrates the law's model of the
+seat through each candidate from the state at which the plan starts to reach the coil
+(the actuator's delay and the plan's own latency are integrated before, once, by the
+caller) and scores it by the sum of squares of the Wk-weighted seat acceleration
 (ISO 2631-1's weighting, as the gate's), the quantity FW-RMS measures.
 
 The candidates are walked as an odometer over the block digits, depth first: the model
